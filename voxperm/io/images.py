@@ -1,0 +1,370 @@
+"""Reading and writing 3D voxel images.
+
+Conventions (PoreSpy's): array axes 0, 1, 2 are x, y, z; ``True`` = pore; the
+voxel size is in metres, one value (cubic voxels) or three (x, y, z).
+
+Formats read by :func:`read_image`:
+
+``.h5``/``.hdf5``
+    Dataset ``image`` (or ``dataset=``), array axes x, y, z.  Attribute
+    ``voxel_size`` (metres, one float or three) on the dataset or the file,
+    optional ``origin`` (metres).  This is the layout :func:`write_image` writes.
+``.npy``/``.npz``
+    The array; for ``.npz`` the key ``im`` or the only array in the file.
+``.tif``/``.tiff`` (one multi-page file) or a folder of single-page slices
+    Page (or sorted file) index = z, row = y, column = x, i.e.
+    ``im[x, y, z] = stack[z, y, x]``, the usual order of CT slice stacks.
+``.raw``
+    Needs ``shape=(nx, ny, nz)`` and ``dtype``; ``order='F'`` (default: x
+    varies fastest, as most CT software writes) or ``'C'`` (z fastest).
+
+Binary images (two values at most): the voxels equal to ``pore_value``
+(default 1) are pore.  Grey images need ``threshold=T``: with ``pore='below'``
+the voxels with value < T are pore, with ``pore='above'`` those with value >= T.
+"""
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["ImageError", "VoxelImage", "read_image", "write_image", "to_pore", "check_pore",
+           "parse_voxel_size"]
+
+
+class ImageError(ValueError):
+    """A problem with an input image, described in one line with its fix."""
+
+
+@dataclass
+class VoxelImage:
+    """A binary voxel image with its geometry.
+
+    Attributes
+    ----------
+    pore : (nx, ny, nz) bool ndarray
+        True = pore.
+    voxel_size : tuple of 3 float
+        Voxel edge along x, y, z in metres.
+    origin : tuple of 3 float
+        Position of the corner of voxel (0, 0, 0) in metres.
+    source : str
+        Where the image came from.
+    attrs : dict
+        Other metadata (written back to HDF5 as attributes).
+    """
+
+    pore: np.ndarray
+    voxel_size: tuple
+    origin: tuple = (0.0, 0.0, 0.0)
+    source: str = ""
+    attrs: dict = field(default_factory=dict)
+
+    @property
+    def shape(self):
+        return self.pore.shape
+
+    @property
+    def porosity(self) -> float:
+        return float(self.pore.mean())
+
+
+def parse_voxel_size(value, what="voxel size") -> tuple:
+    """Return a voxel size as three positive finite floats (metres).
+
+    Accepts one number, three numbers, or a string ``"5e-6"``/``"1e-6,1e-6,2e-6"``.
+    """
+    if value is None:
+        raise ImageError(f"no {what}: pass --voxel-size METRES (e.g. --voxel-size 5.345e-6)")
+    if isinstance(value, str):
+        try:
+            vals = [float(v) for v in value.replace(" ", "").split(",") if v]
+        except ValueError:
+            raise ImageError(f"{what} {value!r} is not a number: pass metres, e.g. 5.345e-6 "
+                             "or 1e-6,1e-6,2e-6") from None
+    else:
+        vals = np.atleast_1d(np.asarray(value, dtype=float)).tolist()
+    if len(vals) == 1:
+        vals = vals * 3
+    if len(vals) != 3:
+        raise ImageError(f"{what} needs one value or three (x, y, z), got {len(vals)}")
+    if not all(np.isfinite(v) and v > 0 for v in vals):
+        raise ImageError(f"{what} must be positive and finite metres, got {vals}")
+    return tuple(float(v) for v in vals)
+
+
+def check_pore(pore) -> np.ndarray:
+    """Validate a pore array given directly (API use) and return it as bool.
+
+    Accepts bool arrays and integer/float arrays holding only 0 and 1.
+    """
+    arr = np.asarray(pore)
+    if arr.ndim != 3:
+        raise ImageError(f"image must be 3D (nx, ny, nz), got {arr.ndim}D shape {arr.shape}; "
+                         "for a 2D slice add an axis, e.g. im[None]")
+    if arr.size == 0:
+        raise ImageError(f"image is empty (shape {arr.shape})")
+    if arr.dtype == bool:
+        return arr
+    if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+        raise ImageError(f"image dtype {arr.dtype} is not numeric: pass a bool array (True = pore)")
+    if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
+        raise ImageError("image contains NaN or infinite values: clean or threshold it first")
+    vals = np.unique(arr)
+    if not np.isin(vals, (0, 1)).all():
+        raise ImageError(f"image is not binary (values {_fmt_values(vals)}): pass a bool array "
+                         "or threshold it (--threshold T --pore below|above)")
+    return arr.astype(bool)
+
+
+def _fmt_values(vals, n=6):
+    vals = list(vals)
+    s = ", ".join(f"{v:g}" for v in vals[:n])
+    return s + (f", ... ({len(vals)} distinct)" if len(vals) > n else "")
+
+
+def to_pore(arr, *, pore_value=None, threshold=None, pore="below") -> np.ndarray:
+    """Turn a raw array (binary labels or grey values) into a bool pore image.
+
+    Parameters
+    ----------
+    arr : ndarray
+        3D array as read from a file.
+    pore_value : number, optional
+        Label of the pore voxels in a binary image (default 1).
+    threshold : float, optional
+        Grey threshold; required for images with more than two values.
+    pore : {'below', 'above'}
+        Pore is ``value < threshold`` ('below') or ``value >= threshold`` ('above').
+    """
+    arr = np.asarray(arr)
+    if arr.ndim != 3:
+        raise ImageError(f"image must be 3D (nx, ny, nz), got {arr.ndim}D shape {arr.shape}; "
+                         "for a 2D slice save it as a 1 x ny x nz volume")
+    if arr.size == 0:
+        raise ImageError(f"image is empty (shape {arr.shape})")
+    if arr.dtype.kind not in "biuf":
+        raise ImageError(f"image dtype {arr.dtype} is not numeric: store 0/1 labels or grey values")
+    if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+        raise ImageError("image contains NaN or infinite values: fix the file or mask them first")
+    if threshold is not None:
+        if pore not in ("below", "above"):
+            raise ImageError(f"unknown --pore {pore!r}: use 'below' or 'above'")
+        t = float(threshold)
+        if not np.isfinite(t):
+            raise ImageError(f"threshold {threshold!r} is not a finite number")
+        return arr < t if pore == "below" else arr >= t
+    if arr.dtype == bool:
+        return arr if pore_value in (None, 1, True) else ~arr
+    vals = np.unique(arr)
+    if vals.size > 2:
+        raise ImageError(f"image is not binary (values {_fmt_values(vals)}): for a grey CT image "
+                         "pass --threshold T with --pore below|above")
+    pv = 1 if pore_value is None else pore_value
+    if pv not in vals:
+        if vals.size == 1 and pore_value is None and vals[0] == 0:
+            return np.zeros(arr.shape, dtype=bool)  # all solid; the solver says so
+        raise ImageError(f"pore value {pv:g} not in the image (values {_fmt_values(vals)}): "
+                         "pass --pore-value with the label of the pore voxels")
+    return arr == pv
+
+
+def _natural_key(s):
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)]
+
+
+def _read_h5(path, dataset):
+    import h5py
+
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise ImageError(f"cannot read {path} as HDF5 ({e.__class__.__name__}): the file is "
+                         "corrupt or not HDF5") from None
+    with f:
+        name = dataset or "image"
+        if name not in f:
+            keys = []
+            f.visit(lambda k: keys.append(k) if isinstance(f[k], h5py.Dataset) else None)
+            raise ImageError(f"{path} has no dataset {name!r} (datasets: {', '.join(keys) or 'none'}): "
+                             "pass --dataset NAME")
+        ds = f[name]
+        if not isinstance(ds, h5py.Dataset):
+            raise ImageError(f"{path}:{name} is a group, not a dataset: pass --dataset GROUP/NAME")
+        try:
+            arr = ds[()]
+        except OSError as e:
+            raise ImageError(f"cannot read dataset {name!r} of {path} ({e}): the file is corrupt") from None
+        attrs = {}
+        for src in (f.attrs, ds.attrs):
+            for k, v in src.items():
+                attrs[k] = v.tolist() if isinstance(v, np.ndarray) else v
+    vs = attrs.pop("voxel_size", None)
+    origin = attrs.pop("origin", None)
+    return arr, vs, origin, attrs
+
+
+def _read_npz(path):
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            keys = list(z.keys())
+            if "im" in keys:
+                key = "im"
+            elif len(keys) == 1:
+                key = keys[0]
+            else:
+                raise ImageError(f"{path} holds several arrays ({', '.join(keys)}) and no 'im': "
+                                 "save the image under the key 'im'")
+            arr = z[key]
+            vs = z["voxel_size"] if "voxel_size" in keys and key != "voxel_size" else None
+    except ImageError:
+        raise
+    except Exception as e:  # zipfile.BadZipFile, ValueError, OSError
+        raise ImageError(f"cannot read {path} as .npz ({e.__class__.__name__}): the file is corrupt") from None
+    return arr, vs
+
+
+def _read_tiff(path):
+    import tifffile
+
+    try:
+        if path.is_dir():
+            files = sorted([p for p in path.iterdir() if p.suffix.lower() in (".tif", ".tiff")],
+                           key=lambda p: _natural_key(p.name))
+            if not files:
+                raise ImageError(f"folder {path} holds no .tif/.tiff slices")
+            stack = np.stack([tifffile.imread(p) for p in files])
+        else:
+            stack = tifffile.imread(path)
+    except ImageError:
+        raise
+    except Exception as e:
+        raise ImageError(f"cannot read {path} as TIFF ({e.__class__.__name__}: {e}): the file is "
+                         "corrupt or not a TIFF stack") from None
+    if stack.ndim == 2:
+        stack = stack[None]
+    if stack.ndim != 3:
+        raise ImageError(f"TIFF {path} has shape {stack.shape}: expected a stack of 2D grey slices")
+    return np.ascontiguousarray(stack.transpose(2, 1, 0))
+
+
+def _read_raw(path, shape, dtype, order):
+    if shape is None or dtype is None:
+        raise ImageError(f"{path}: a .raw file needs --shape NX,NY,NZ and --dtype (e.g. uint8)")
+    if isinstance(shape, str):
+        try:
+            shape = tuple(int(s) for s in shape.split(","))
+        except ValueError:
+            raise ImageError(f"--shape {shape!r} is not NX,NY,NZ integers") from None
+    shape = tuple(int(s) for s in shape)
+    if len(shape) != 3 or min(shape) < 1:
+        raise ImageError(f"--shape needs three positive integers NX,NY,NZ, got {shape}")
+    try:
+        dt = np.dtype(dtype)
+    except TypeError:
+        raise ImageError(f"unknown --dtype {dtype!r}: use e.g. uint8, uint16, float32") from None
+    need = int(np.prod(shape)) * dt.itemsize
+    have = path.stat().st_size
+    if have != need:
+        raise ImageError(f"{path} has {have} bytes but shape {shape} of {dt} needs {need}: "
+                         "check --shape and --dtype")
+    if order not in ("C", "F"):
+        raise ImageError(f"unknown raw order {order!r}: use 'F' (x fastest) or 'C' (z fastest)")
+    return np.fromfile(path, dtype=dt).reshape(shape, order=order)
+
+
+def read_image(path, *, dataset=None, voxel_size=None, pore_value=None, threshold=None,
+               pore="below", shape=None, dtype=None, order="F") -> VoxelImage:
+    """Read a 3D image file into a :class:`VoxelImage` (see module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+        File (or folder of TIFF slices).
+    dataset : str, optional
+        HDF5 dataset name (default ``image``).
+    voxel_size : float, sequence or str, optional
+        Overrides (or supplies) the voxel size in metres.  Required when the
+        file carries none.
+    pore_value, threshold, pore
+        See :func:`to_pore`.
+    shape, dtype, order
+        For ``.raw`` files.
+
+    Raises
+    ------
+    ImageError
+        With a one-line message naming the problem and the fix.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ImageError(f"no such file: {path}")
+    ext = path.suffix.lower()
+    file_vs, origin, attrs = None, None, {}
+    if path.is_dir() or ext in (".tif", ".tiff"):
+        arr = _read_tiff(path)
+    elif ext in (".h5", ".hdf5"):
+        arr, file_vs, origin, attrs = _read_h5(path, dataset)
+    elif ext == ".npy":
+        try:
+            arr = np.load(path, allow_pickle=False)
+        except Exception as e:
+            raise ImageError(f"cannot read {path} as .npy ({e.__class__.__name__}): the file is corrupt") from None
+    elif ext == ".npz":
+        arr, file_vs = _read_npz(path)
+    elif ext == ".raw":
+        arr = _read_raw(path, shape, dtype, order)
+    else:
+        raise ImageError(f"unknown image format {ext or '(no extension)'!r} for {path}: use "
+                         ".h5/.hdf5, .npy/.npz, .tif/.tiff (or a folder of them) or .raw")
+    vs = parse_voxel_size(voxel_size if voxel_size is not None else file_vs,
+                          what="voxel size" if voxel_size is not None else
+                          f"voxel size in {path.name}")
+    im = to_pore(arr, pore_value=pore_value, threshold=threshold, pore=pore)
+    org = (0.0, 0.0, 0.0) if origin is None else tuple(float(o) for o in np.broadcast_to(origin, 3))
+    return VoxelImage(pore=np.ascontiguousarray(im), voxel_size=vs, origin=org,
+                      source=str(path), attrs=attrs)
+
+
+def atomic_path(path):
+    """A temporary path in the same folder as ``path``, for write-then-rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def write_image(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), attrs=None) -> Path:
+    """Write a pore image to HDF5 in the voxperm layout.
+
+    Dataset ``image`` (uint8, 1 = pore, gzip), attributes ``voxel_size``
+    (metres, 3 floats), ``origin`` (metres) and any ``attrs``.  The file is
+    written to a temporary name and renamed, so an existing file is never left
+    half-written.
+    """
+    import h5py
+
+    pore = check_pore(pore)
+    vs = parse_voxel_size(voxel_size)
+    path = Path(path)
+    tmp = atomic_path(path)
+    try:
+        with h5py.File(tmp, "w") as f:
+            ds = f.create_dataset("image", data=pore.astype(np.uint8), compression="gzip",
+                                  compression_opts=4, chunks=True)
+            ds.attrs["voxel_size"] = np.asarray(vs)
+            ds.attrs["origin"] = np.asarray(origin, dtype=float)
+            ds.attrs["axes"] = "xyz"
+            ds.attrs["pore_value"] = 1
+            for k, v in (attrs or {}).items():
+                ds.attrs[k] = v
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path

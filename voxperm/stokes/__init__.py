@@ -1,0 +1,16 @@
+"""Voxel Stokes solver: MAC finite differences and Darcy permeability.
+
+* :mod:`voxperm.stokes.mac` -- the staggered-grid stencil and boundary conditions
+* :mod:`voxperm.stokes.precond` -- AMG block preconditioners
+* :mod:`voxperm.stokes.solver` -- Krylov solve and convergence reporting
+* :mod:`voxperm.stokes.permeability` -- permeability in physical units
+* :mod:`voxperm.stokes.refine` -- resolution studies / Richardson extrapolation
+"""
+from .mac import MacSystem, assemble
+from .permeability import AxisResult, PermeabilityResult, permeability
+from .refine import RichardsonEstimate, refine_study, resolution_study, richardson, upsample
+from .solver import ConvergenceError, SolveInfo, solve_system
+
+__all__ = ["MacSystem", "assemble", "AxisResult", "PermeabilityResult", "permeability",
+           "RichardsonEstimate", "refine_study", "resolution_study", "richardson", "upsample",
+           "ConvergenceError", "SolveInfo", "solve_system"]

@@ -1,0 +1,332 @@
+"""Assembly of the staggered (MAC) finite-difference Stokes system on a voxel image.
+
+This is the place to read or change the discretisation.
+
+Grid
+----
+Voxel ``(i, j, k)`` occupies ``[i, i+1] x [j, j+1] x [k, k+1]`` (in units of the
+reference voxel edge).  The pressure lives at the centre of every *flowing*
+fluid voxel (see :mod:`voxperm.porespace`).  Velocity component ``d`` lives on
+the faces normal to ``d``; face ``i`` along ``d`` sits between voxel ``i-1`` and
+voxel ``i``.  A face is an unknown only if both voxels beside it are flowing
+fluid; every other face is a no-slip, no-penetration face (velocity 0).
+
+Momentum (finite-volume form, per unit viscosity, row of face f, component d)::
+
+    sum_e c_e * (u_f - u_nb(e))   +   g_d * (p_hi - p_lo)   =   V * f_d
+
+with ``V`` the voxel volume, ``c_e = V / h_e**2`` the viscous coefficient of a
+neighbour along ``e`` and ``g_d = V / h_d`` the face area.  Missing neighbours:
+
+* normal direction (``e == d``): the neighbouring face is a solid face at one
+  grid step, velocity 0: the diagonal gains ``c_d``.
+* tangential direction (``e != d``): the neighbouring face is not fluid.
+  ``wall='mirror'`` (default) puts the wall half a step away with a mirrored
+  ghost ``u_ghost = -u_f``: the diagonal gains ``2 c_e``.  ``wall='corner'``
+  does so only when both voxels of the neighbouring face are solid; when only
+  one is (a staircase corner) the neighbour sits on the solid's surface at one
+  step and the diagonal gains ``c_e``.
+
+Boundary conditions
+-------------------
+``bc='walls'`` (flow along ``axis``): the inlet face (index 0) and outlet face
+(index ``n``) of every fluid voxel of the first/last layer carry a velocity
+unknown with a half control volume.  The traction condition
+``-p + mu du_n/dn = -P_in`` (resp. ``-P_out``) holds there, i.e. zero viscous
+flux out of the domain; tangential viscous fluxes through those planes are
+zero as well.  The four lateral faces are no-slip walls (mirror ghost).
+``bc='periodic'``: everything wraps; the flow is driven by a body force and one
+pressure per periodic cluster is pinned to 0 (the only null space).
+
+Continuity ``sum_d g_d (u_hi - u_lo) = 0`` in every pressure voxel is ``-G^T u``,
+so the assembled system ``[[A, G], [G^T, 0]]`` is symmetric, with ``A``
+block-diagonal (one SPD block per velocity component).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["MacSystem", "assemble"]
+
+WALL_RULES = ("mirror", "corner")
+
+
+@dataclass
+class MacSystem:
+    """The assembled MAC Stokes system of one image, one boundary condition.
+
+    Attributes
+    ----------
+    shape : tuple of int
+        Image shape ``(nx, ny, nz)``.
+    spacing : tuple of float
+        Voxel edges in units of the reference edge.
+    bc : str
+        ``'walls'`` or ``'periodic'``.
+    axis : int or None
+        Flow axis for ``'walls'``; ``None`` for periodic.
+    A : list of scipy.sparse.csr_matrix
+        Viscous block of each velocity component (SPD).
+    G : list of scipy.sparse.csr_matrix
+        Gradient block of each component, ``(n_u[d], n_p)``.
+    face_index : list of ndarray
+        Unknown number of each face (``-1`` where the face is not an unknown);
+        the face grid of component ``d`` has ``n_d + 1`` entries along ``d``
+        for ``'walls'`` and ``n_d`` for ``'periodic'``.
+    face_weight : list of ndarray
+        Control-volume fraction of each velocity unknown (1, or 0.5 on the
+        inlet/outlet faces).
+    pressure_index : ndarray
+        Unknown number of each voxel's pressure (``-1`` for solid, removed or
+        pinned voxels).
+    rhs_u : list of ndarray
+        Right-hand side of the momentum rows of each component.
+    """
+
+    shape: tuple
+    spacing: tuple
+    bc: str
+    axis: int | None
+    A: list
+    G: list
+    face_index: list
+    face_weight: list
+    pressure_index: np.ndarray
+    rhs_u: list
+    fluid: np.ndarray = field(repr=False)
+
+    @property
+    def n_u(self):
+        return [a.shape[0] for a in self.A]
+
+    @property
+    def n_p(self) -> int:
+        return self.G[0].shape[1]
+
+    @property
+    def dofs(self) -> int:
+        return sum(self.n_u) + self.n_p
+
+    @property
+    def cell_volume(self) -> float:
+        return float(np.prod(self.spacing))
+
+    def matrix(self) -> sp.csr_matrix:
+        """The full symmetric saddle-point matrix ``[[A, G], [G^T, 0]]``."""
+        A = sp.block_diag(self.A, format="csr")
+        G = sp.vstack(self.G, format="csr")
+        return sp.bmat([[A, G], [G.T, None]], format="csr")
+
+    def rhs(self) -> np.ndarray:
+        return np.concatenate(self.rhs_u + [np.zeros(self.n_p)])
+
+    def split(self, x):
+        """Split a solution vector into ``([u_x, u_y, u_z], p)`` unknown vectors."""
+        out, s = [], 0
+        for n in self.n_u:
+            out.append(x[s:s + n])
+            s += n
+        return out, x[s:]
+
+
+def _shift(arr, e, s, periodic, fill):
+    """``out[..., i, ...] = arr[..., i + s, ...]`` along axis ``e``."""
+    if periodic:
+        return np.roll(arr, -s, axis=e)
+    out = np.full_like(arr, fill)
+    n = arr.shape[e]
+    src = [slice(None)] * arr.ndim
+    dst = [slice(None)] * arr.ndim
+    if s > 0:
+        src[e], dst[e] = slice(s, n), slice(0, n - s)
+    else:
+        src[e], dst[e] = slice(0, n + s), slice(-s, n)
+    out[tuple(dst)] = arr[tuple(src)]
+    return out
+
+
+def _inside(shape, e, s):
+    """Mask of positions whose neighbour at ``+s`` along ``e`` is inside the grid."""
+    m = np.ones(shape, dtype=bool)
+    idx = [slice(None)] * 3
+    idx[e] = slice(shape[e] - s, None) if s > 0 else slice(0, -s)
+    m[tuple(idx)] = False
+    return m
+
+
+def _face_sides(fluid, d, periodic, axis):
+    """Fluid state of the low and high voxel of every face normal to ``d``.
+
+    Reservoir voxels beyond the inlet/outlet faces count as fluid.
+    """
+    if periodic:
+        hi = fluid
+        lo = np.roll(fluid, 1, axis=d)
+        return lo, hi
+    pad = [(0, 0)] * 3
+    pad[d] = (1, 1)
+    reservoir = axis == d
+    fp = np.pad(fluid, pad, constant_values=reservoir)
+    n = fluid.shape[d]
+    lo = np.take(fp, np.arange(0, n + 1), axis=d)
+    hi = np.take(fp, np.arange(1, n + 2), axis=d)
+    return lo, hi
+
+
+def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
+             spacing=(1.0, 1.0, 1.0), force: int | None = None,
+             p_in: float = 1.0, p_out: float = 0.0, wall: str = "mirror") -> MacSystem:
+    """Assemble the MAC Stokes system on the flowing fluid of an image.
+
+    Parameters
+    ----------
+    fluid : (nx, ny, nz) bool ndarray
+        Flowing fluid voxels (already reduced to the connected cluster(s)).
+    bc : {'walls', 'periodic'}
+        Boundary condition, see the module docstring.
+    axis : int
+        Flow axis (``bc='walls'`` only).
+    spacing : sequence of 3 float
+        Voxel edges in units of a reference length (non-dimensional).
+    force : int
+        Direction of the unit body force (``bc='periodic'`` only).
+    p_in, p_out : float
+        Inlet and outlet pressure (``bc='walls'``), in units of viscosity times
+        reference velocity over reference length.
+    wall : {'mirror', 'corner'}
+        Tangential no-slip rule at solid neighbours, see module docstring.
+
+    Returns
+    -------
+    MacSystem
+    """
+    if wall not in WALL_RULES:
+        raise ValueError(f"unknown wall rule {wall!r}: use 'mirror' or 'corner'")
+    periodic = bc == "periodic"
+    if not periodic and bc != "walls":
+        raise ValueError(f"unknown boundary condition {bc!r}: use 'walls' or 'periodic'")
+    fluid = np.ascontiguousarray(fluid, dtype=bool)
+    shape = fluid.shape
+    h = np.asarray(spacing, dtype=float)
+    V = float(np.prod(h))
+    c = V / h**2
+    g = V / h
+
+    # Pressure unknowns; periodic: pin one voxel per periodic cluster.
+    pmask = fluid.copy()
+    if periodic:
+        from ..porespace import _periodic_windings
+
+        labels, root, _ = _periodic_windings(fluid)
+        flat = labels.ravel()
+        r = root[flat]
+        r[flat == 0] = 0
+        roots, first = np.unique(r, return_index=True)
+        first = first[roots > 0]
+        pmask.ravel()[first] = False
+    pid = np.full(shape, -1, dtype=np.int64)
+    n_p = int(pmask.sum())
+    pid[pmask] = np.arange(n_p)
+
+    A_list, G_list, fid_list, w_list, rhs_list = [], [], [], [], []
+    for d in range(3):
+        lo, hi = _face_sides(fluid, d, periodic, axis)
+        exists = lo & hi
+        fshape = exists.shape
+        fid = np.full(fshape, -1, dtype=np.int64)
+        nu = int(exists.sum())
+        fid[exists] = np.arange(nu)
+        w = np.ones(fshape)
+        if not periodic and d == axis:
+            idx = [slice(None)] * 3
+            idx[d] = 0
+            w[tuple(idx)] = 0.5
+            idx[d] = -1
+            w[tuple(idx)] = 0.5
+        diag = np.zeros(fshape)
+        rows, cols, vals = [], [], []
+        for e in range(3):
+            for s in (-1, 1):
+                nb = _shift(fid, e, s, periodic, -1)
+                has = exists & (nb >= 0)
+                coef = c[e] if e == d else c[e] * w
+                coef_arr = np.broadcast_to(coef, fshape)
+                rows.append(fid[has])
+                cols.append(nb[has])
+                vals.append(-coef_arr[has])
+                diag[has] += coef_arr[has]
+                missing = exists & (nb < 0)
+                if e == d:
+                    if not periodic and d == axis:
+                        # beyond the inlet/outlet plane: zero viscous flux
+                        missing &= _inside(fshape, e, s)
+                    diag[missing] += c[e]
+                else:
+                    if periodic:
+                        inside = np.ones(fshape, dtype=bool)
+                    else:
+                        inside = _inside(fshape, e, s)
+                    if not periodic and e == axis:
+                        out_wall = np.zeros(fshape, dtype=bool)
+                    else:
+                        out_wall = missing & ~inside
+                    k = np.zeros(fshape)
+                    k[out_wall] = 2.0
+                    m_in = missing & inside
+                    if wall == "mirror":
+                        k[m_in] = 2.0
+                    else:
+                        nlo = _shift(lo, e, s, periodic, False)
+                        nhi = _shift(hi, e, s, periodic, False)
+                        solids = (~nlo).astype(np.int8) + (~nhi).astype(np.int8)
+                        k[m_in] = solids[m_in]
+                    diag += k * coef_arr
+        ids = fid[exists]
+        rows.append(ids)
+        cols.append(ids)
+        vals.append(diag[exists])
+        A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(nu, nu))
+        A.sum_duplicates()
+
+        # Gradient block and boundary pressure terms.
+        if periodic:
+            p_hi = pid
+            p_lo = np.roll(pid, 1, axis=d)
+        else:
+            pad = [(0, 0)] * 3
+            pad[d] = (1, 1)
+            pp = np.pad(pid, pad, constant_values=-1)
+            n = shape[d]
+            p_lo = np.take(pp, np.arange(0, n + 1), axis=d)
+            p_hi = np.take(pp, np.arange(1, n + 2), axis=d)
+        m_hi = exists & (p_hi >= 0)
+        m_lo = exists & (p_lo >= 0)
+        G = sp.csr_matrix(
+            (np.concatenate([np.full(m_hi.sum(), g[d]), np.full(m_lo.sum(), -g[d])]),
+             (np.concatenate([fid[m_hi], fid[m_lo]]), np.concatenate([p_hi[m_hi], p_lo[m_lo]]))),
+            shape=(nu, n_p))
+        rhs = np.zeros(nu)
+        if periodic:
+            if force == d:
+                rhs[:] = V * w[exists]
+        elif d == axis:
+            idx = [slice(None)] * 3
+            idx[d] = 0
+            inl = fid[tuple(idx)]
+            rhs[inl[inl >= 0]] += g[d] * p_in
+            idx[d] = -1
+            out = fid[tuple(idx)]
+            rhs[out[out >= 0]] -= g[d] * p_out
+        A_list.append(A)
+        G_list.append(G)
+        fid_list.append(fid)
+        w_list.append(w[exists])
+        rhs_list.append(rhs)
+
+    return MacSystem(shape=tuple(shape), spacing=tuple(h), bc=bc, axis=axis, A=A_list,
+                     G=G_list, face_index=fid_list, face_weight=w_list, pressure_index=pid,
+                     rhs_u=rhs_list, fluid=fluid)

@@ -1,0 +1,330 @@
+"""Permeability of a voxel image from the MAC Stokes solution.
+
+Everything is solved in voxel units (lengths in units of the smallest voxel
+edge, unit viscosity, unit pressure drop or body force), so the result is
+independent of the physical voxel size and viscosity to round-off; physical
+units enter only in the final scaling.
+
+Darcy forms
+-----------
+liquid (paper eq. 7)  ``k = Q mu L / (A (P_in - P_out))``
+gas    (paper eq. 8)  ``k = 2 Q0 mu L P0 / (A (P_in^2 - P_out^2))``, P0 = 1 atm
+
+For the gas form the isothermal ideal-gas creeping flow is solved through its
+mass flux, which obeys Stokes flow driven by the potential ``P^2 / (2 P0)``;
+``Q0`` is the volumetric flow at ``P0``.  Without slip (Klinkenberg) effects
+both forms give the same intrinsic permeability; the gas form also reports
+the flow rates the gas test would measure.
+"""
+from __future__ import annotations
+
+import resource
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .. import MILLIDARCY_M2
+from ..io.images import ImageError, check_pore, parse_voxel_size
+from ..porespace import AXES, axis_index, flowing_fluid, percolating_fluid_periodic
+from .mac import assemble
+from .precond import StokesPreconditioner
+from .solver import solve_system
+
+__all__ = ["AxisResult", "PermeabilityResult", "permeability", "P_ATM"]
+
+P_ATM = 101325.0
+"""Reference pressure P0 of the gas form (Pa)."""
+
+
+@dataclass
+class AxisResult:
+    """Permeability along one axis, with what it cost and how accurate it is."""
+
+    axis: str
+    k_m2: float
+    k_mD: float
+    percolates: bool
+    connected_porosity: float
+    iterations: int = 0
+    relative_residual: float = 0.0
+    converged: bool = True
+    seconds: float = 0.0
+    setup_seconds: float = 0.0
+    dofs: int = 0
+    k_mean_velocity_m2: float = 0.0
+    flux_in_m3s: float = 0.0
+    flux_out_m3s: float = 0.0
+    mass_balance_error: float = 0.0
+    reynolds: float = 0.0
+    message: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass
+class PermeabilityResult:
+    """Result of :func:`permeability`; ``to_dict()`` gives the JSON schema."""
+
+    shape: tuple
+    voxel_size_m: tuple
+    porosity: float
+    bc: str
+    axes: dict
+    tensor_m2: list | None = None
+    peak_memory_mb: float = 0.0
+    fluid: str = "liquid"
+    viscosity_pa_s: float = 1e-3
+    p_in_pa: float | None = None
+    p_out_pa: float | None = None
+    fields: dict | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict:
+        d = {
+            "shape": list(self.shape),
+            "voxel_size_m": list(self.voxel_size_m),
+            "porosity": self.porosity,
+            "bc": self.bc,
+            "fluid": self.fluid,
+            "viscosity_pa_s": self.viscosity_pa_s,
+            "p_in_pa": self.p_in_pa,
+            "p_out_pa": self.p_out_pa,
+            "axes": {},
+            "tensor_m2": self.tensor_m2,
+            "peak_memory_mb": self.peak_memory_mb,
+        }
+        for name, r in self.axes.items():
+            a = asdict(r)
+            a.pop("axis")
+            a.update(a.pop("extra"))
+            d["axes"][name] = a
+        return d
+
+
+def peak_memory_mb() -> float:
+    """Peak resident memory of this process so far (MB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _check_positive(value, name, fix):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ImageError(f"{name} {value!r} is not a number: {fix}") from None
+    if not (np.isfinite(v) and v > 0):
+        raise ImageError(f"{name} must be positive and finite, got {value!r}: {fix}")
+    return v
+
+
+def _axes_list(axis):
+    if isinstance(axis, str) and axis.lower() == "all":
+        return [0, 1, 2]
+    if isinstance(axis, (list, tuple)):
+        return [axis_index(a) for a in axis]
+    return [axis_index(axis)]
+
+
+def _plane_fluxes(system, u, a):
+    """Volumetric flux (reference units) through every face plane normal to ``a``."""
+    fid = system.face_index[a]
+    g = system.cell_volume / system.spacing[a]
+    vals = np.where(fid >= 0, u[np.maximum(fid, 0)], 0.0)
+    other = tuple(e for e in range(3) if e != a)
+    return vals.sum(axis=other) * g
+
+
+def cell_fields(system, us, p):
+    """Cell-centred velocity (nx, ny, nz, 3) and pressure (nx, ny, nz), reference units.
+
+    The velocity of a voxel is the mean of its two faces along each axis; solid
+    and removed voxels have zero velocity and NaN pressure.
+    """
+    shape = system.shape
+    vel = np.zeros(shape + (3,))
+    for d in range(3):
+        fid = system.face_index[d]
+        face = np.where(fid >= 0, us[d][np.maximum(fid, 0)], 0.0)
+        if system.bc == "periodic":
+            vel[..., d] = 0.5 * (face + np.roll(face, -1, axis=d))
+        else:
+            n = shape[d]
+            lo = np.take(face, np.arange(n), axis=d)
+            hi = np.take(face, np.arange(1, n + 1), axis=d)
+            vel[..., d] = 0.5 * (lo + hi)
+    pres = np.full(shape, np.nan)
+    pid = system.pressure_index
+    pres[pid >= 0] = p[pid[pid >= 0]]
+    if system.bc == "periodic":
+        pres[system.fluid & (pid < 0)] = 0.0  # pinned voxels
+    return vel, pres
+
+
+def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: float = 1e-3,
+                 fluid: str = "liquid", p_in: float | None = None, p_out: float | None = None,
+                 density: float | None = None, rtol: float = 1e-6, maxiter: int = 2000,
+                 schur: str = "lsc", wall: str = "corner", progress: bool = False,
+                 return_fields: bool = False) -> PermeabilityResult:
+    """Directional permeability of a binary voxel image.
+
+    Parameters
+    ----------
+    pore : (nx, ny, nz) bool ndarray
+        True = pore.  Axes 0, 1, 2 are x, y, z.
+    voxel_size : float or sequence of 3 float
+        Voxel edge(s) in metres; required.
+    axis : {'x', 'y', 'z', 'all'} or int or list
+        Flow axis (axes).  With ``bc='periodic'`` and ``'all'`` the full 3x3
+        tensor is computed as well.
+    bc : {'walls', 'periodic'}
+        ``'walls'``: fixed pressure on the inlet/outlet faces, no-slip lateral
+        walls (the paper's set-up).  ``'periodic'``: periodic box driven by a
+        uniform body force.
+    viscosity : float
+        Dynamic viscosity (Pa s); affects flow rates and Reynolds number only.
+    fluid : {'liquid', 'gas'}
+        Darcy form, see module docstring.
+    p_in, p_out : float, optional
+        Inlet/outlet pressure (Pa).  Defaults: liquid 1 and 0 Pa (the paper's
+        Table 1); gas 1.1 atm and 1 atm (absolute pressures).  With periodic
+        BC the body force is ``(p_in - p_out) / L``.
+    density : float, optional
+        Fluid density for the Reynolds number (default 1000 kg/m3 for liquid,
+        ideal-gas air at the mean pressure and 20 C for gas).
+    rtol : float
+        Target true relative residual of the linear solve.
+    schur, wall
+        Solver and stencil options, see :mod:`voxperm.stokes.precond` and
+        :mod:`voxperm.stokes.mac`.
+    return_fields : bool
+        Keep cell-centred velocity (m/s) and pressure (Pa) per axis in
+        ``result.fields``.
+
+    Returns
+    -------
+    PermeabilityResult
+
+    Notes
+    -----
+    The Reynolds number reported is ``rho q sqrt(k) / mu`` with ``q`` the Darcy
+    velocity of the solved flow; Darcy's law holds for values well below 1.
+    """
+    pore = check_pore(pore)
+    vs = parse_voxel_size(voxel_size)
+    mu = _check_positive(viscosity, "viscosity", "pass --viscosity in Pa s, e.g. 1e-3 for water")
+    if bc not in ("walls", "periodic"):
+        raise ImageError(f"unknown boundary condition {bc!r}: use --bc walls or --bc periodic")
+    if fluid not in ("liquid", "gas"):
+        raise ImageError(f"unknown fluid {fluid!r}: use --fluid liquid or --fluid gas")
+    if not pore.any():
+        raise ImageError("image has no pore voxels (all solid): check --pore-value or --threshold")
+    if bc == "periodic" and pore.all():
+        raise ImageError("image has no solid voxels: with --bc periodic the permeability is "
+                         "infinite; use --bc walls for an empty box")
+    if fluid == "liquid":
+        p_in = 1.0 if p_in is None else float(p_in)
+        p_out = 0.0 if p_out is None else float(p_out)
+        if not p_in > p_out:
+            raise ImageError(f"--p-in ({p_in}) must exceed --p-out ({p_out})")
+        drive = p_in - p_out
+        rho = 1000.0 if density is None else float(density)
+    else:
+        p_in = 1.1 * P_ATM if p_in is None else float(p_in)
+        p_out = P_ATM if p_out is None else float(p_out)
+        if not (p_in > p_out > 0):
+            raise ImageError(f"gas needs absolute pressures --p-in > --p-out > 0 Pa, got "
+                             f"{p_in} and {p_out}")
+        drive = (p_in**2 - p_out**2) / (2 * P_ATM)
+        rho = (0.5 * (p_in + p_out) * 0.028964 / (8.314462 * 293.15)) if density is None else float(density)
+    axes = _axes_list(axis)
+    h_ref = min(vs)
+    spacing = tuple(v / h_ref for v in vs)
+    shape = pore.shape
+    porosity = float(pore.mean())
+    n_total = pore.size
+    results, fields = {}, {}
+    tensor = np.zeros((3, 3)) if (bc == "periodic" and len(axes) == 3) else None
+    cache = {}
+    for a in axes:
+        name = AXES[a]
+        t0 = time.perf_counter()
+        conn = flowing_fluid(pore, a) if bc == "walls" else percolating_fluid_periodic(pore, a)
+        cporo = float(conn.sum()) / n_total
+        if not conn.any():
+            results[name] = AxisResult(
+                axis=name, k_m2=0.0, k_mD=0.0, percolates=False, connected_porosity=0.0,
+                seconds=time.perf_counter() - t0,
+                message=f"image does not percolate along {name}: k = 0")
+            continue
+        if bc == "walls":
+            system = assemble(conn, "walls", axis=a, spacing=spacing, wall=wall)
+        else:
+            system = assemble(conn, "periodic", force=a, spacing=spacing, wall=wall)
+        key = conn.tobytes() if bc == "periodic" else None
+        ts = time.perf_counter()
+        pre = cache.get(key) if key is not None else None
+        if pre is None:
+            pre = StokesPreconditioner(system, schur=schur)
+            if key is not None and len(axes) > 1:
+                # the matrix is the same for every forcing direction on the same cluster
+                cache = {key: pre}
+        setup = time.perf_counter() - ts
+        x, info = solve_system(system, rtol=rtol, maxiter=maxiter, schur=schur,
+                               preconditioner=pre, progress=progress, label=name)
+        info.setup_seconds += setup
+        us, p = system.split(x)
+        n_a = shape[a]
+        L_ref = n_a * spacing[a]
+        A_ref = float(np.prod([shape[e] * spacing[e] for e in range(3) if e != a]))
+        V_box = n_total * system.cell_volume
+        planes = _plane_fluxes(system, us[a], a)
+        mean_u = (us[a] * system.face_weight[a]).sum() * system.cell_volume / V_box
+        if bc == "walls":
+            q_in, q_out = planes[0], planes[-1]
+            k_ref = q_out * L_ref / A_ref  # unit pressure drop, unit viscosity
+            k_mv = mean_u * L_ref
+        else:
+            q_in = q_out = planes.mean()
+            k_ref = mean_u  # unit body force
+            k_mv = planes.mean() / A_ref
+            if tensor is not None:
+                for i in range(3):
+                    tensor[i, a] = ((us[i] * system.face_weight[i]).sum() * system.cell_volume
+                                    / V_box) * h_ref**2
+        spread = (planes.max() - planes.min()) / max(abs(planes).max(), 1e-300)
+        k = k_ref * h_ref**2
+        # physical flow of the requested drive: Q = k A dP / (mu L)
+        L_phys, A_phys = L_ref * h_ref, A_ref * h_ref**2
+        scale = A_phys * drive / (mu * L_phys)
+        q_darcy = k * drive / (mu * L_phys)
+        extra = {}
+        if fluid == "gas":
+            q0 = k * scale
+            extra = {"flux_reference_m3s": q0, "flux_outlet_at_p_out_m3s": q0 * P_ATM / p_out}
+        results[name] = AxisResult(
+            axis=name, k_m2=k, k_mD=k / MILLIDARCY_M2, percolates=True, connected_porosity=cporo,
+            iterations=info.iterations, relative_residual=info.relative_residual,
+            converged=info.converged, seconds=time.perf_counter() - t0,
+            setup_seconds=info.setup_seconds, dofs=info.dofs,
+            k_mean_velocity_m2=k_mv * h_ref**2, flux_in_m3s=(q_in / q_out) * k * scale if q_out else 0.0,
+            flux_out_m3s=k * scale, mass_balance_error=float(spread),
+            reynolds=rho * q_darcy * np.sqrt(k) / mu, extra=extra)
+        if return_fields:
+            vel, pres = cell_fields(system, us, p)
+            # reference pressure scale: the drive across the box (walls) or the
+            # body force times one reference length (periodic)
+            p_scale = drive if bc == "walls" else drive / L_ref
+            phi = pres * p_scale
+            if fluid == "gas":
+                phi_out = p_out**2 / (2 * P_ATM) if bc == "walls" else 0.0
+                pres = np.sqrt(np.maximum(2 * P_ATM * (phi + phi_out), 0.0))
+            else:
+                pres = phi + (p_out if bc == "walls" else 0.0)
+            fields[name] = {"velocity": vel * p_scale * h_ref / mu, "pressure": pres}
+    if tensor is not None:
+        tensor_list = tensor.tolist()
+    else:
+        tensor_list = None
+    return PermeabilityResult(shape=tuple(shape), voxel_size_m=vs, porosity=porosity, bc=bc,
+                              axes=results, tensor_m2=tensor_list,
+                              peak_memory_mb=peak_memory_mb(), fluid=fluid, viscosity_pa_s=mu,
+                              p_in_pa=p_in, p_out_pa=p_out,
+                              fields=fields if return_fields else None)

@@ -1,0 +1,88 @@
+"""Preconditioners for the MAC Stokes saddle-point system ``[[A, G], [G^T, 0]]``.
+
+The default is the block upper-triangular preconditioner
+
+    P = [[A, G], [0, -S]],      S = G^T A^{-1} G   (pressure Schur complement)
+
+applied as ``p = -S~^{-1} r_p``, ``u = A~^{-1} (r_u - G p)`` with
+
+* ``A~^{-1}``: one smoothed-aggregation AMG V-cycle (pyamg) on the
+  block-diagonal viscous matrix (the three components are uncoupled);
+* ``S~^{-1}``: chosen by ``schur``:
+
+  ``'lsc'`` (default)
+      the diagonally scaled least-squares commutator (w-BFBt),
+      ``L^{-1} (G^T D^{-1} A D^{-1} G) L^{-1}`` with ``L = G^T D^{-1} G`` and
+      ``D = diag(A)``, each ``L^{-1}`` one AMG V-cycle.  It tends to the
+      SIMPLE approximation ``L^{-1}`` where the flow is wall-dominated (tight
+      rock) and to the mass-matrix approximation in open pore space, which is
+      why it is robust across both.
+  ``'simple'``
+      ``L^{-1}`` (one V-cycle): good in tight rock, poor in open packs.
+  ``'identity'``
+      the scaled pressure mass matrix ``I / V``: good in open packs, poor in
+      tight rock (hundreds of iterations on Berea sandstone).
+
+See ``../shared/notes/solver-calibration.md`` and ``benchmarks/`` for measured
+iteration counts.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import LinearOperator
+
+__all__ = ["SCHUR_CHOICES", "StokesPreconditioner"]
+
+SCHUR_CHOICES = ("lsc", "simple", "identity")
+
+
+class StokesPreconditioner:
+    """Block-triangular AMG preconditioner for one :class:`~voxperm.stokes.mac.MacSystem`.
+
+    Parameters
+    ----------
+    system : MacSystem
+    schur : {'lsc', 'simple', 'identity'}
+        Pressure Schur-complement approximation (see module docstring).
+    """
+
+    def __init__(self, system, schur: str = "lsc"):
+        import pyamg
+
+        if schur not in SCHUR_CHOICES:
+            raise ValueError(f"unknown Schur approximation {schur!r}: use one of {SCHUR_CHOICES}")
+        self.schur = schur
+        self.A = sp.block_diag(system.A, format="csr")
+        self.G = sp.vstack(system.G, format="csr")
+        self.GT = self.G.T.tocsr()
+        self.n_u = self.A.shape[0]
+        self.n_p = self.G.shape[1]
+        self.Dinv = 1.0 / self.A.diagonal()
+        self.cell_volume = system.cell_volume
+        self._vel = pyamg.smoothed_aggregation_solver(self.A, symmetry="symmetric").aspreconditioner()
+        self._lap = None
+        if schur in ("lsc", "simple") and self.n_p:
+            L = (self.GT @ sp.diags(self.Dinv) @ self.G).tocsr()
+            self._lap = pyamg.smoothed_aggregation_solver(L, symmetry="symmetric").aspreconditioner()
+
+    def schur_inverse(self, rp: np.ndarray) -> np.ndarray:
+        """Approximate ``(G^T A^{-1} G)^{-1} rp``."""
+        if self.schur == "identity" or self._lap is None:
+            return rp / self.cell_volume
+        y = self._lap(rp)
+        if self.schur == "simple":
+            return y
+        z = self.GT @ (self.Dinv * (self.A @ (self.Dinv * (self.G @ y))))
+        return self._lap(z)
+
+    def apply(self, r: np.ndarray) -> np.ndarray:
+        """Apply the block upper-triangular preconditioner to a residual."""
+        ru, rp = r[:self.n_u], r[self.n_u:]
+        p = -self.schur_inverse(rp)
+        u = self._vel(ru - self.G @ p)
+        return np.concatenate([u, p])
+
+    def as_linear_operator(self) -> LinearOperator:
+        n = self.n_u + self.n_p
+        return LinearOperator((n, n), matvec=self.apply, dtype=float)

@@ -1,0 +1,164 @@
+"""Krylov solution of an assembled MAC Stokes system, with honest convergence reporting."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse.linalg import gmres
+
+from .precond import StokesPreconditioner
+
+__all__ = ["ConvergenceError", "SolveInfo", "solve_system"]
+
+
+class ConvergenceError(RuntimeError):
+    """The linear solver diverged, stalled or ran out of iterations."""
+
+    def __init__(self, message, info=None):
+        super().__init__(message)
+        self.info = info
+
+
+@dataclass
+class SolveInfo:
+    """What the linear solve did.
+
+    ``relative_residual`` is the *true* residual ``||b - K x|| / ||b||`` of the
+    unpreconditioned system, computed after the solve.
+    """
+
+    iterations: int = 0
+    relative_residual: float = float("nan")
+    converged: bool = False
+    reason: str = ""
+    setup_seconds: float = 0.0
+    solve_seconds: float = 0.0
+    dofs: int = 0
+    schur: str = ""
+    history: list = field(default_factory=list, repr=False)
+
+
+class _Monitor:
+    """Counts iterations and stops GMRES on divergence or stagnation."""
+
+    def __init__(self, bnorm, maxiter, stall_window, bar):
+        self.hist = []
+        self.bnorm = bnorm
+        self.maxiter = maxiter
+        self.window = stall_window
+        self.bar = bar
+
+    def __call__(self, rnorm):
+        r = float(rnorm)
+        self.hist.append(r)
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix_str(f"res {r:.1e}", refresh=False)
+        n = len(self.hist)
+        if not np.isfinite(r) or r > 1e6 * self.hist[0]:
+            raise _Stop("diverged", n, r)
+        if n > self.window and r > 0.9 * min(self.hist[:-self.window]):
+            raise _Stop("stalled", n, r)
+
+
+class _Stop(Exception):
+    def __init__(self, reason, n, r):
+        super().__init__(reason)
+        self.reason, self.n, self.r = reason, n, r
+
+
+def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int = 40,
+                 schur: str = "lsc", preconditioner: StokesPreconditioner | None = None,
+                 progress: bool = False, stall_window: int = 300, label: str = ""):
+    """Solve ``K x = b`` for a :class:`~voxperm.stokes.mac.MacSystem`.
+
+    Restarted GMRES (right-preconditioned, so its residual is the true one)
+    with :class:`~voxperm.stokes.precond.StokesPreconditioner`.  After the solve
+    the true relative residual is recomputed; if it is still above ``rtol`` the
+    solve continues from the current iterate (at most twice).
+
+    Parameters
+    ----------
+    system : MacSystem
+    rtol : float
+        Target true relative residual ``||b - Kx|| / ||b||``.
+    maxiter : int
+        Maximum number of Krylov iterations in all.
+    restart : int
+        GMRES restart length (memory: ``restart`` vectors of ``dofs`` floats).
+    schur : str
+        Pressure Schur approximation, see :mod:`voxperm.stokes.precond`.
+    preconditioner : StokesPreconditioner, optional
+        Reuse a preconditioner built for the same matrix.
+    progress : bool
+        Show a tqdm bar of iterations.
+
+    Returns
+    -------
+    x : ndarray
+        Solution vector (velocities then pressures).
+    info : SolveInfo
+
+    Raises
+    ------
+    ConvergenceError
+        On divergence, stagnation (no 10 % progress in ``stall_window``
+        iterations) or when ``maxiter`` is reached above ``rtol``.
+    """
+    if not (0 < rtol < 1):
+        raise ValueError(f"rtol must be between 0 and 1, got {rtol}")
+    K = system.matrix()
+    b = system.rhs()
+    info = SolveInfo(dofs=system.dofs, schur=schur)
+    bnorm = float(np.linalg.norm(b))
+    if bnorm == 0:
+        info.converged, info.relative_residual, info.reason = True, 0.0, "zero right-hand side"
+        return np.zeros_like(b), info
+    t0 = time.perf_counter()
+    P = preconditioner or StokesPreconditioner(system, schur=schur)
+    info.setup_seconds = time.perf_counter() - t0
+    M = P.as_linear_operator()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=maxiter, desc=f"stokes {label}".strip(), unit="it", leave=False)
+    mon = _Monitor(bnorm, maxiter, stall_window, bar)
+    x = np.zeros_like(b)
+    t1 = time.perf_counter()
+    try:
+        for attempt in range(3):
+            left = maxiter - len(mon.hist)
+            if left <= 0:
+                break
+            # scipy counts maxiter in restart cycles
+            x, code = gmres(K, b, x0=x, rtol=rtol, atol=0.0, restart=restart,
+                            maxiter=max(1, -(-left // restart)), M=M, callback=mon,
+                            callback_type="pr_norm")
+            res = float(np.linalg.norm(b - K @ x)) / bnorm
+            if res <= rtol:
+                break
+    except _Stop as s:
+        res = float(np.linalg.norm(b - K @ x)) / bnorm if np.all(np.isfinite(x)) else float("nan")
+        info.iterations, info.relative_residual, info.reason = s.n, res, s.reason
+        info.solve_seconds = time.perf_counter() - t1
+        info.history = mon.hist
+        raise ConvergenceError(
+            f"Stokes solver {s.reason} after {s.n} iterations (relative residual {res:.2e}, "
+            f"target {rtol:.0e}): loosen --rtol or try --schur simple", info) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    info.solve_seconds = time.perf_counter() - t1
+    info.iterations = len(mon.hist)
+    info.relative_residual = res
+    info.history = mon.hist
+    info.converged = res <= rtol
+    if not info.converged:
+        info.reason = "maxiter"
+        raise ConvergenceError(
+            f"Stokes solver did not reach rtol {rtol:.0e} in {info.iterations} iterations "
+            f"(relative residual {res:.2e}): raise --maxiter or loosen --rtol", info)
+    info.reason = "converged"
+    return x, info
