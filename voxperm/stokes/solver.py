@@ -1,6 +1,7 @@
 """Krylov solution of an assembled MAC Stokes system, with honest convergence reporting."""
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -123,7 +124,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int =
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=maxiter, desc=f"stokes {label}".strip(), unit="it", leave=False)
+        bar = tqdm(desc=f"stokes {label}".strip(), unit="it", leave=False, file=sys.stderr)
     mon = _Monitor(bnorm, maxiter, stall_window, bar)
     x = np.zeros_like(b)
     t1 = time.perf_counter()

@@ -1,0 +1,41 @@
+# voxperm: set-up, demo and tests.  Everything is installed from pyproject.toml.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+TSTAMP := $(VENV)/.installed-test
+
+.PHONY: demo test test-all bench clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install -q -e .
+	touch $@
+
+$(TSTAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[test]"
+	touch $@ $(STAMP)
+
+## demo: create .venv, install, solve the embedded sample along z
+demo: $(STAMP)
+	$(BIN)/voxperm info data/sample_spheres.h5
+	$(BIN)/voxperm solve data/sample_spheres.h5 --axis z --json demo_result.json
+
+## test: create .venv if needed, install the test extras, run the default suite
+test: $(TSTAMP)
+	$(BIN)/python -m pytest -q
+
+## test-all: also the slow cases
+test-all: $(TSTAMP)
+	$(BIN)/python -m pytest -q -m ""
+
+## bench: solver benchmarks (prints tables; see README)
+bench: $(STAMP)
+	$(BIN)/python benchmarks/solve_scaling.py
+	$(BIN)/python benchmarks/solve_ct.py
+
+clean:
+	rm -rf $(VENV) *.egg-info .pytest_cache demo_result.json

@@ -1,0 +1,206 @@
+"""Command-line interface: ``voxperm solve`` and ``voxperm info``.
+
+Exit codes: 0 success (a non-percolating image is a success with k = 0),
+2 bad input or usage, 3 the solver did not converge.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+def _add_read_options(p):
+    g = p.add_argument_group("reading the image")
+    g.add_argument("--dataset", help="HDF5 dataset name (default: image)")
+    g.add_argument("--voxel-size", help="voxel edge in metres, one value or x,y,z "
+                   "(overrides the file's; required when the file has none)")
+    g.add_argument("--pore-value", type=float, help="label of pore voxels in a binary image (default 1)")
+    g.add_argument("--threshold", type=float, help="grey threshold for grey CT images")
+    g.add_argument("--pore", choices=("below", "above"), default="below",
+                   help="with --threshold: pore is value < T (below) or value >= T (above)")
+    g.add_argument("--shape", help="NX,NY,NZ of a .raw file")
+    g.add_argument("--dtype", help="dtype of a .raw file, e.g. uint8")
+    g.add_argument("--order", choices=("F", "C"), default="F",
+                   help=".raw byte order: F = x fastest (default), C = z fastest")
+
+
+def _read(args):
+    from .io import read_image
+
+    pv = args.pore_value
+    if pv is not None and float(pv).is_integer():
+        pv = int(pv)
+    return read_image(args.image, dataset=args.dataset, voxel_size=args.voxel_size,
+                      pore_value=pv, threshold=args.threshold, pore=args.pore,
+                      shape=args.shape, dtype=args.dtype, order=args.order)
+
+
+def _write_json(path, data):
+    from .io.images import atomic_path
+
+    tmp = atomic_path(path)
+    try:
+        with open(tmp, "w") as f:
+            json.dump(data, f, indent=2, default=float)
+            f.write("\n")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _fmt(v, spec):
+    return format(v, spec) if v is not None else "-"
+
+
+def _print_table(res, im, out):
+    vs = res.voxel_size_m
+    vtxt = f"{vs[0]:.4g} m" if len(set(vs)) == 1 else "x".join(f"{v:.4g}" for v in vs) + " m"
+    print(f"image {im.source}  shape {'x'.join(map(str, res.shape))}  voxel {vtxt}  "
+          f"porosity {res.porosity:.4f}  bc {res.bc}  fluid {res.fluid}", file=out)
+    refine = any("k_extrapolated_m2" in r.extra for r in res.axes.values())
+    head = (f"{'axis':4} {'perc':>4} {'phi_conn':>8} {'k (mD)':>12} {'k (m2)':>11} {'iters':>5} "
+            f"{'residual':>8} {'dofs':>9} {'time s':>7}")
+    if refine:
+        head += f" {'k_extrap (mD)':>13} {'err est':>7} {'order':>5}"
+    print(head, file=out)
+    for name, r in res.axes.items():
+        line = (f"{name:4} {'yes' if r.percolates else 'no':>4} {r.connected_porosity:8.4f} "
+                f"{r.k_mD:12.5g} {r.k_m2:11.4e} {r.iterations:5d} {r.relative_residual:8.1e} "
+                f"{r.dofs:9d} {r.seconds:7.2f}")
+        if refine and "k_extrapolated_m2" in r.extra:
+            e = r.extra
+            line += (f" {e['k_extrapolated_mD']:13.5g} {e['error_estimate']:7.2%} "
+                     f"{e['richardson_order']:5.2f}")
+        print(line, file=out)
+    for name, r in res.axes.items():
+        if r.message:
+            print(r.message, file=out)
+    if res.tensor_m2 is not None:
+        print("permeability tensor (mD), rows = flux, columns = forcing:", file=out)
+        for row in res.tensor_m2:
+            print("  " + "  ".join(f"{v / 9.869233e-16:12.5g}" for v in row), file=out)
+    print(f"peak memory {res.peak_memory_mb:.0f} MB", file=out)
+
+
+def cmd_solve(args):
+    from .stokes import permeability, refine_study
+
+    im = _read(args)
+    kw = dict(axis=args.axis, bc=args.bc, viscosity=args.viscosity, fluid=args.fluid,
+              p_in=args.p_in, p_out=args.p_out, density=args.density, rtol=args.rtol,
+              maxiter=args.maxiter, schur=args.schur, wall=args.wall,
+              progress=not args.quiet)
+    if args.refine and args.refine > 1:
+        if args.fields:
+            raise ValueError("--fields cannot be combined with --refine: solve once to write fields")
+        results, _ = refine_study(im.pore, im.voxel_size, levels=args.refine, **kw)
+        res = results[-1]
+        # report the image as given, with the extrapolation attached
+        base = results[0]
+        for name, r in base.axes.items():
+            r.extra.update(res.axes[name].extra)
+        res = base
+        res.peak_memory_mb = results[-1].peak_memory_mb
+    else:
+        res = permeability(im.pore, im.voxel_size, return_fields=bool(args.fields), **kw)
+    _print_table(res, im, sys.stdout)
+    data = res.to_dict()
+    data["source"] = im.source
+    if args.json:
+        _write_json(args.json, data)
+    if args.fields and res.fields:
+        from .io import write_fields
+
+        for p in write_fields(args.fields, im.pore, im.voxel_size, res.fields, im.origin):
+            print(f"fields written to {p}")
+    return 0
+
+
+def cmd_info(args):
+    from .porespace import AXES, summarize
+
+    im = _read(args)
+    vs = im.voxel_size
+    print(f"image      {im.source}")
+    print(f"shape      {' x '.join(map(str, im.shape))} voxels ({im.pore.size} in all)")
+    print(f"voxel size {vs[0]:.6g} x {vs[1]:.6g} x {vs[2]:.6g} m")
+    print(f"extent     {' x '.join(f'{n * v:.4g}' for n, v in zip(im.shape, vs))} m")
+    print(f"porosity   {im.porosity:.5f}")
+    out = {"source": im.source, "shape": list(im.shape), "voxel_size_m": list(vs),
+           "porosity": im.porosity, "bc": args.bc, "axes": {}}
+    for a in AXES:
+        s = summarize(im.pore, a, bc=args.bc)
+        print(f"axis {a}     percolates {'yes' if s.percolates else 'no ':3}  "
+              f"connected porosity {s.connected_porosity:.5f} ({args.bc})")
+        out["axes"][a] = {"percolates": s.percolates, "connected_porosity": s.connected_porosity}
+    if args.json:
+        _write_json(args.json, out)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    p = argparse.ArgumentParser(prog="voxperm", description="Directional permeability of porous "
+                                "media from 3D voxel images (1 = pore).")
+    p.add_argument("--version", action="version", version=f"voxperm {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("solve", help="permeability along x, y, z by the MAC Stokes solver")
+    s.add_argument("image", help=".h5/.hdf5, .npy/.npz, .tif/.tiff (or folder of slices), .raw")
+    _add_read_options(s)
+    s.add_argument("--axis", default="z", choices=("x", "y", "z", "all"), help="flow axis (default z)")
+    s.add_argument("--bc", default="walls", choices=("walls", "periodic"),
+                   help="walls: pressure inlet/outlet, no-slip sides (default); periodic: body force")
+    s.add_argument("--rtol", type=float, default=1e-6, help="true relative residual target (default 1e-6)")
+    s.add_argument("--maxiter", type=int, default=2000, help="maximum Krylov iterations")
+    s.add_argument("--refine", type=int, default=0, metavar="N",
+                   help="resolution study with N levels (2: image and its 2x up-sampled copy)")
+    s.add_argument("--fluid", default="liquid", choices=("liquid", "gas"),
+                   help="Darcy form: liquid (eq. 7) or gas (eq. 8, P0 = 1 atm)")
+    s.add_argument("--p-in", type=float, help="inlet pressure, Pa (liquid default 1, gas 1.1 atm)")
+    s.add_argument("--p-out", type=float, help="outlet pressure, Pa (liquid default 0, gas 1 atm)")
+    s.add_argument("--viscosity", type=float, default=1e-3, help="dynamic viscosity, Pa s (default water)")
+    s.add_argument("--density", type=float, help="density for the Reynolds number, kg/m3")
+    s.add_argument("--schur", default="lsc", choices=("lsc", "simple", "identity"),
+                   help="pressure Schur-complement approximation (default lsc)")
+    s.add_argument("--wall", default="corner", choices=("corner", "mirror"),
+                   help="tangential no-slip rule at staircase corners (default corner)")
+    s.add_argument("--json", help="write the result as JSON to this file")
+    s.add_argument("--fields", help="write velocity and pressure to OUT.h5 or OUT.vti")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_solve)
+
+    i = sub.add_parser("info", help="shape, voxel size, porosity and percolation per axis")
+    i.add_argument("image")
+    _add_read_options(i)
+    i.add_argument("--bc", default="walls", choices=("walls", "periodic"))
+    i.add_argument("--json", help="write the summary as JSON to this file")
+    i.set_defaults(func=cmd_info)
+    return p
+
+
+def main(argv=None) -> int:
+    from .io import ImageError
+    from .stokes import ConvergenceError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ConvergenceError as e:
+        print(f"voxperm: error: {e}", file=sys.stderr)
+        return 3
+    except (ImageError, ValueError, OSError) as e:
+        print(f"voxperm: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,60 @@
+"""Synthetic test geometries: sphere arrays and random sphere packs.
+
+These serve validation (analytic/published results) and benchmarks; real
+packings come from :mod:`voxperm.dem`.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .raster.spheres import spheres_to_image
+
+__all__ = ["sc_sphere_array", "sc_radius", "random_sphere_pack"]
+
+
+def sc_radius(solid_fraction: float) -> float:
+    """Sphere radius (in cell edges) of a simple-cubic array of given solid fraction."""
+    c = float(solid_fraction)
+    if not 0 < c <= np.pi / 6:
+        raise ValueError(f"SC solid fraction must be in (0, pi/6], got {c}")
+    return (3 * c / (4 * np.pi)) ** (1 / 3)
+
+
+def sc_sphere_array(n: int, solid_fraction: float) -> np.ndarray:
+    """One periodic cell (n³ voxels) of a simple-cubic sphere array, True = pore."""
+    r = sc_radius(solid_fraction) * n
+    return spheres_to_image((n, n, n), [[n / 2, n / 2, n / 2]], r, periodic=True)
+
+
+def random_sphere_pack(shape, diameter: float, solid_fraction: float = 0.60, seed: int = 0,
+                       iterations: int = 2000, tol: float = 0.01, return_spheres: bool = False):
+    """Dense random pack of equal spheres in a periodic box, True = pore.
+
+    Spheres are placed at random and pushed apart until the largest overlap
+    is below ``tol`` diameters (or ``iterations`` sweeps), then drawn with the
+    voxel-centre test.  ``solid_fraction`` 0.60 gives an image porosity near
+    0.40, as in natural sands and the paper's homogeneous case (0.408).
+
+    Parameters
+    ----------
+    shape : tuple of 3 int
+        Image shape; the box is periodic.
+    diameter : float
+        Sphere diameter in voxels.
+    solid_fraction : float
+        Target solid fraction from the sphere count (overlaps aside).
+    seed : int
+        Random seed (same seed, same pack).
+    """
+    from .raster._kernels import relax_overlaps
+
+    box = np.asarray(shape, dtype=np.float64)
+    r = diameter / 2.0
+    n = int(round(solid_fraction * box.prod() / (np.pi / 6 * diameter**3)))
+    if n < 1:
+        raise ValueError("box too small for one sphere")
+    rng = np.random.default_rng(seed)
+    pos = rng.random((n, 3)) * box
+    relax_overlaps(pos, r, box, iterations, tol)
+    im = spheres_to_image(shape, pos, r, periodic=True)
+    return (im, pos, np.full(n, r)) if return_spheres else im

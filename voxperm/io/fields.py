@@ -1,0 +1,103 @@
+"""Writing solved flow fields for ParaView: HDF5 or VTK ImageData (``.vti``).
+
+No VTK or pyvista is needed: the ``.vti`` writer emits the XML format with
+base64-encoded binary cell data.  Files are written to a temporary name and
+renamed.
+"""
+from __future__ import annotations
+
+import base64
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .images import atomic_path
+
+__all__ = ["write_fields"]
+
+
+def _b64(arr: np.ndarray) -> str:
+    raw = np.ascontiguousarray(arr).tobytes()
+    return base64.b64encode(np.uint64(len(raw)).tobytes() + raw).decode("ascii")
+
+
+def _write_vti(path, pore, voxel_size, origin, arrays):
+    nx, ny, nz = pore.shape
+    lines = ['<?xml version="1.0"?>',
+             '<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian" header_type="UInt64">',
+             f'<ImageData WholeExtent="0 {nx} 0 {ny} 0 {nz}" Origin="{origin[0]} {origin[1]} {origin[2]}" '
+             f'Spacing="{voxel_size[0]} {voxel_size[1]} {voxel_size[2]}">',
+             f'<Piece Extent="0 {nx} 0 {ny} 0 {nz}">', "<CellData>"]
+    items = [("pore", pore.astype(np.uint8))] + list(arrays.items())
+    for name, a in items:
+        a = np.asarray(a)
+        if a.ndim == 4:  # vector (nx, ny, nz, 3), x fastest
+            flat = np.stack([a[..., d].ravel(order="F") for d in range(a.shape[-1])], axis=1).ravel()
+            ncomp = a.shape[-1]
+        else:
+            flat, ncomp = a.ravel(order="F"), 1
+        vtype = {"u1": "UInt8", "f8": "Float64", "f4": "Float32"}[flat.dtype.str[1:]]
+        lines.append(f'<DataArray type="{vtype}" Name="{name}" NumberOfComponents="{ncomp}" '
+                     f'format="binary">{_b64(flat)}</DataArray>')
+    lines += ["</CellData>", "</Piece>", "</ImageData>", "</VTKFile>"]
+    Path(path).write_text("\n".join(lines))
+
+
+def write_fields(path, pore, voxel_size, fields: dict, origin=(0.0, 0.0, 0.0)) -> list:
+    """Write cell-centred velocity (m/s) and pressure (Pa) of each solved axis.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.h5``/``.hdf5`` (one file, one group per flow axis) or ``.vti`` (one
+        file per axis; with several axes the axis name is appended, e.g.
+        ``flow_x.vti``).
+    pore : bool ndarray
+    voxel_size : sequence of 3 float
+    fields : dict
+        Axis name -> ``{"velocity": (nx, ny, nz, 3), "pressure": (nx, ny, nz)}``.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    path = Path(path)
+    ext = path.suffix.lower()
+    written = []
+    if ext in (".h5", ".hdf5"):
+        import h5py
+
+        tmp = atomic_path(path)
+        try:
+            with h5py.File(tmp, "w") as f:
+                f.create_dataset("pore", data=pore.astype(np.uint8), compression="gzip")
+                f.attrs["voxel_size"] = np.asarray(voxel_size, dtype=float)
+                f.attrs["origin"] = np.asarray(origin, dtype=float)
+                f.attrs["axes"] = "xyz"
+                for name, fl in fields.items():
+                    g = f.create_group(f"flow_{name}")
+                    g.create_dataset("velocity", data=fl["velocity"], compression="gzip")
+                    g.create_dataset("pressure", data=fl["pressure"], compression="gzip")
+                    g.attrs["units"] = "velocity m/s, pressure Pa, cell-centred"
+            os.replace(tmp, path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+        written.append(path)
+    elif ext == ".vti":
+        for name, fl in fields.items():
+            p = path if len(fields) == 1 else path.with_name(f"{path.stem}_{name}{path.suffix}")
+            tmp = atomic_path(p)
+            try:
+                _write_vti(tmp, pore, voxel_size, origin,
+                           {"velocity": fl["velocity"], "pressure": np.nan_to_num(fl["pressure"])})
+                os.replace(tmp, p)
+            finally:
+                if tmp.exists():
+                    tmp.unlink()
+            written.append(p)
+    else:
+        raise ValueError(f"unknown fields format {ext!r}: use .h5 or .vti")
+    return written
