@@ -15,6 +15,8 @@ __all__ = ["sc_sphere_array", "sc_radius", "random_sphere_pack"]
 def sc_radius(solid_fraction: float) -> float:
     """Sphere radius (in cell edges) of a simple-cubic array of given solid fraction."""
     c = float(solid_fraction)
+    if np.pi / 6 < c <= np.pi / 6 + 1e-4:  # tabulated 0.5236 = touching spheres
+        c = np.pi / 6
     if not 0 < c <= np.pi / 6:
         raise ValueError(f"SC solid fraction must be in (0, pi/6], got {c}")
     return (3 * c / (4 * np.pi)) ** (1 / 3)

@@ -25,7 +25,8 @@ neighbour along ``e`` and ``g_d = V / h_d`` the face area.  Missing neighbours:
   ghost ``u_ghost = -u_f``: the diagonal gains ``2 c_e``.  ``wall='corner'``
   does so only when both voxels of the neighbouring face are solid; when only
   one is (a staircase corner) the neighbour sits on the solid's surface at one
-  step and the diagonal gains ``c_e``.
+  step and the diagonal gains ``c_e``.  The half cells of inlet/outlet faces
+  always use the mirror value (their whole side is wall).
 
 Boundary conditions
 -------------------
@@ -282,6 +283,8 @@ def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
                         nlo = _shift(lo, e, s, periodic, False)
                         nhi = _shift(hi, e, s, periodic, False)
                         solids = (~nlo).astype(np.int8) + (~nhi).astype(np.int8)
+                        # inlet/outlet half cells: their whole side is wall
+                        solids[w < 1] = 2
                         k[m_in] = solids[m_in]
                     diag += k * coef_arr
         ids = fid[exists]

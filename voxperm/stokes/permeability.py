@@ -27,7 +27,7 @@ import numpy as np
 from .. import MILLIDARCY_M2
 from ..io.images import ImageError, check_pore, parse_voxel_size
 from ..porespace import AXES, axis_index, flowing_fluid, percolating_fluid_periodic
-from .mac import assemble
+from .mac import _shift, assemble
 from .precond import StokesPreconditioner
 from .solver import solve_system
 
@@ -130,6 +130,30 @@ def _plane_fluxes(system, u, a):
     vals = np.where(fid >= 0, u[np.maximum(fid, 0)], 0.0)
     other = tuple(e for e in range(3) if e != a)
     return vals.sum(axis=other) * g
+
+
+def thin_channel_fraction(system, u, a) -> float:
+    """Fraction of the flux along ``a`` carried by faces in one-voxel-wide channels.
+
+    A face counts as thin when, along some tangential axis, both neighbouring
+    faces are missing (solid on both sides).  The MAC scheme over-predicts the
+    conductance of such channels (a one-voxel square duct: k = 1/8 voxel^2
+    against 0.035 for the continuum duct), so a large fraction means the image
+    is too coarse for its throats.
+    """
+    fid = system.face_index[a]
+    periodic = system.bc == "periodic"
+    exists = fid >= 0
+    thin = np.zeros(fid.shape, dtype=bool)
+    for e in range(3):
+        if e == a:
+            continue
+        lo = _shift(fid, e, -1, periodic, -1) < 0
+        hi = _shift(fid, e, 1, periodic, -1) < 0
+        thin |= lo & hi
+    w = np.abs(u[fid[exists]])
+    tot = w.sum()
+    return float(w[thin[exists]].sum() / tot) if tot > 0 else 0.0
 
 
 def cell_fields(system, us, p):
@@ -295,10 +319,16 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
         L_phys, A_phys = L_ref * h_ref, A_ref * h_ref**2
         scale = A_phys * drive / (mu * L_phys)
         q_darcy = k * drive / (mu * L_phys)
-        extra = {}
+        thin = thin_channel_fraction(system, us[a], a)
+        extra = {"thin_channel_fraction": thin}
+        message = ""
+        if thin > 0.25:
+            message = (f"{thin:.0%} of the flow along {name} passes through one-voxel-wide "
+                       "channels, where the MAC scheme over-predicts k (up to 3.6x): image at a "
+                       "finer voxel size, or check the error with --refine 2")
         if fluid == "gas":
             q0 = k * scale
-            extra = {"flux_reference_m3s": q0, "flux_outlet_at_p_out_m3s": q0 * P_ATM / p_out}
+            extra.update({"flux_reference_m3s": q0, "flux_outlet_at_p_out_m3s": q0 * P_ATM / p_out})
         results[name] = AxisResult(
             axis=name, k_m2=k, k_mD=k / MILLIDARCY_M2, percolates=True, connected_porosity=cporo,
             iterations=info.iterations, relative_residual=info.relative_residual,
@@ -306,7 +336,7 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
             setup_seconds=info.setup_seconds, dofs=info.dofs,
             k_mean_velocity_m2=k_mv * h_ref**2, flux_in_m3s=(q_in / q_out) * k * scale if q_out else 0.0,
             flux_out_m3s=k * scale, mass_balance_error=float(spread),
-            reynolds=rho * q_darcy * np.sqrt(k) / mu, extra=extra)
+            reynolds=rho * q_darcy * np.sqrt(k) / mu, message=message, extra=extra)
         if return_fields:
             vel, pres = cell_fields(system, us, p)
             # reference pressure scale: the drive across the box (walls) or the

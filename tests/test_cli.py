@@ -1,0 +1,146 @@
+"""The command line: output schema, exit codes and one-line errors."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import SAMPLE
+
+from voxperm.cli import main
+from voxperm.io import write_image
+
+
+def run(*args):
+    p = subprocess.run([sys.executable, "-m", "voxperm", *map(str, args)], capture_output=True,
+                       text=True)
+    return p.returncode, p.stdout, p.stderr
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    from voxperm.generators import random_sphere_pack
+
+    p = write_image(d / "small.h5", random_sphere_pack((16, 16, 16), 6, seed=2), 1e-6)
+    return p
+
+
+def test_solve_json_schema(small, tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["solve", str(small), "--axis", "all", "--json", str(out), "--quiet"]) == 0
+    d = json.loads(out.read_text())
+    for key in ("shape", "voxel_size_m", "porosity", "bc", "axes", "tensor_m2", "peak_memory_mb"):
+        assert key in d
+    assert d["shape"] == [16, 16, 16] and d["bc"] == "walls" and d["tensor_m2"] is None
+    for a in "xyz":
+        ax = d["axes"][a]
+        for key in ("k_m2", "k_mD", "percolates", "connected_porosity", "iterations",
+                    "relative_residual", "converged", "seconds", "dofs"):
+            assert key in ax
+        assert ax["k_mD"] == pytest.approx(ax["k_m2"] / 9.869233e-16)
+    text = capsys.readouterr().out
+    assert "k (mD)" in text
+
+
+def test_solve_periodic_tensor_and_refine(small, tmp_path):
+    out = tmp_path / "t.json"
+    assert main(["solve", str(small), "--axis", "all", "--bc", "periodic", "--json", str(out),
+                 "--quiet"]) == 0
+    t = np.array(json.loads(out.read_text())["tensor_m2"])
+    assert t.shape == (3, 3)
+    out2 = tmp_path / "r.json"
+    assert main(["solve", str(small), "--axis", "z", "--refine", "2", "--json", str(out2),
+                 "--quiet"]) == 0
+    z = json.loads(out2.read_text())["axes"]["z"]
+    assert z["k_extrapolated_m2"] > 0 and 0 <= z["error_estimate"] < 1
+
+
+def test_fields_output(small, tmp_path):
+    import h5py
+
+    assert main(["solve", str(small), "--axis", "x", "--fields", str(tmp_path / "f.h5"), "--quiet"]) == 0
+    with h5py.File(tmp_path / "f.h5") as f:
+        v = f["flow_x/velocity"][()]
+        assert v.shape == (16, 16, 16, 3) and np.isfinite(v).all() and v[..., 0].mean() > 0
+    assert main(["solve", str(small), "--axis", "x", "--fields", str(tmp_path / "f.vti"), "--quiet"]) == 0
+    head = (tmp_path / "f.vti").read_text()[:400]
+    assert "ImageData" in head and 'WholeExtent="0 16 0 16 0 16"' in head
+
+
+def test_info(small, capsys):
+    assert main(["info", str(small)]) == 0
+    out = capsys.readouterr().out
+    assert "porosity" in out and "axis z" in out
+
+
+def test_non_percolating_exit_zero(tmp_path):
+    im = np.ones((8, 8, 8), bool)
+    im[:, :, 4] = False
+    p = write_image(tmp_path / "np.h5", im, 1e-6)
+    code, out, err = run("solve", p, "--axis", "z", "--json", tmp_path / "o.json", "--quiet")
+    assert code == 0, err
+    assert "does not percolate along z: k = 0" in out
+    d = json.loads((tmp_path / "o.json").read_text())["axes"]["z"]
+    assert d["k_m2"] == 0 and d["percolates"] is False
+
+
+@pytest.mark.parametrize("setup,args,match", [
+    ("nan", [], "NaN"),
+    ("labels", [], "not binary"),
+    ("novs", [], "no voxel size"),
+    ("solid", [], "all solid"),
+    ("empty", [], "empty"),
+    ("corrupt", [], "corrupt"),
+    ("float32", [], "not binary"),
+    ("good", ["--axis", "w"], "invalid choice"),
+    ("good", ["--voxel-size", "abc"], "not a number"),
+    ("good", ["--bc", "open"], "invalid choice"),
+])
+def test_bad_input_one_line_nonzero(tmp_path, setup, args, match):
+    p = tmp_path / "in.npy"
+    vs = ["--voxel-size", "1e-6"]
+    if setup == "nan":
+        np.save(p, np.full((4, 4, 4), np.nan))
+    elif setup == "labels":
+        np.save(p, np.arange(64).reshape(4, 4, 4) % 3)
+    elif setup == "float32":
+        np.save(p, np.random.default_rng(0).random((4, 4, 4)).astype(np.float32))
+    elif setup == "novs":
+        np.save(p, np.ones((4, 4, 4), np.uint8))
+        vs = []
+    elif setup == "solid":
+        np.save(p, np.zeros((4, 4, 4), np.uint8))
+    elif setup == "empty":
+        np.save(p, np.zeros((0, 4, 4), np.uint8))
+    elif setup == "corrupt":
+        p = tmp_path / "in.h5"
+        p.write_bytes(b"garbage")
+    else:
+        np.save(p, np.ones((4, 4, 4), np.uint8))
+        if "--voxel-size" in args:
+            vs = []
+    code, out, err = run("solve", p, *vs, *args, "--quiet")
+    assert code == 2
+    assert match in err
+    assert len([l for l in err.strip().splitlines() if "error" in l]) == 1
+
+
+def test_missing_file(tmp_path):
+    code, _, err = run("info", tmp_path / "none.h5")
+    assert code == 2 and "no such file" in err
+
+
+def test_json_written_atomically(small, tmp_path):
+    out = tmp_path / "o.json"
+    out.write_text('{"old": true}')
+    # a failing run (bad axis combination) leaves the old file untouched
+    assert main(["solve", str(small), "--fields", str(tmp_path / "f.h5"), "--refine", "2",
+                 "--json", str(out), "--quiet"]) == 2
+    assert json.loads(out.read_text()) == {"old": True}
+
+
+def test_demo_sample_present():
+    assert SAMPLE.exists()
+    code, out, err = run("info", SAMPLE)
+    assert code == 0 and "64 x 64 x 64" in out

@@ -1,0 +1,174 @@
+"""Image reading/writing: every format, and a clear error for every bad input."""
+import h5py
+import numpy as np
+import pytest
+import tifffile
+
+from voxperm.io import ImageError, read_image, write_image
+from voxperm.porespace import flowing_fluid, percolating_fluid_periodic, summarize
+
+
+@pytest.fixture
+def im():
+    rng = np.random.default_rng(1)
+    return rng.random((5, 6, 7)) < 0.6
+
+
+def test_h5_roundtrip(tmp_path, im):
+    p = write_image(tmp_path / "a.h5", im, 2e-6, origin=(1e-6, 0, 0), attrs={"note": "x"})
+    r = read_image(p)
+    assert r.pore.dtype == bool and np.array_equal(r.pore, im)
+    assert r.voxel_size == (2e-6,) * 3 and r.origin == (1e-6, 0, 0)
+    with h5py.File(p) as f:
+        assert f["image"].dtype == np.uint8 and f["image"].compression == "gzip"
+
+
+def test_h5_three_voxel_sizes_and_dataset(tmp_path, im):
+    p = tmp_path / "b.hdf5"
+    with h5py.File(p, "w") as f:
+        f["scan/seg"] = im.astype(np.uint8)
+        f.attrs["voxel_size"] = [1e-6, 2e-6, 3e-6]
+    r = read_image(p, dataset="scan/seg")
+    assert r.voxel_size == (1e-6, 2e-6, 3e-6)
+    with pytest.raises(ImageError, match="no dataset 'image'.*--dataset"):
+        read_image(p)
+
+
+def test_voxel_size_override_and_missing(tmp_path, im):
+    np.save(tmp_path / "a.npy", im)
+    with pytest.raises(ImageError, match="no voxel size.*--voxel-size"):
+        read_image(tmp_path / "a.npy")
+    assert read_image(tmp_path / "a.npy", voxel_size="4e-6").voxel_size == (4e-6,) * 3
+    with pytest.raises(ImageError, match="positive"):
+        read_image(tmp_path / "a.npy", voxel_size=-1)
+
+
+def test_npz_key_im_or_single(tmp_path, im):
+    np.savez(tmp_path / "a.npz", im=im, other=np.zeros(3))
+    assert np.array_equal(read_image(tmp_path / "a.npz", voxel_size=1e-6).pore, im)
+    np.savez(tmp_path / "b.npz", foo=im)
+    assert np.array_equal(read_image(tmp_path / "b.npz", voxel_size=1e-6).pore, im)
+    np.savez(tmp_path / "c.npz", a=im, b=im)
+    with pytest.raises(ImageError, match="several arrays"):
+        read_image(tmp_path / "c.npz", voxel_size=1e-6)
+
+
+def test_tiff_stack_axis_order(tmp_path, im):
+    # pages = z, rows = y, columns = x
+    stack = im.transpose(2, 1, 0).astype(np.uint8)
+    tifffile.imwrite(tmp_path / "s.tif", stack)
+    r = read_image(tmp_path / "s.tif", voxel_size=1e-6)
+    assert r.shape == im.shape and np.array_equal(r.pore, im)
+    d = tmp_path / "slices"
+    d.mkdir()
+    for z in range(stack.shape[0]):  # natural sort: 2 before 10
+        tifffile.imwrite(d / f"slice_{z}.tif", stack[z])
+    assert np.array_equal(read_image(d, voxel_size=1e-6).pore, im)
+
+
+def test_grey_threshold(tmp_path):
+    grey = np.arange(4 * 4 * 4, dtype=np.uint8).reshape(4, 4, 4) * 3
+    np.save(tmp_path / "g.npy", grey)
+    with pytest.raises(ImageError, match="not binary.*--threshold"):
+        read_image(tmp_path / "g.npy", voxel_size=1e-6)
+    below = read_image(tmp_path / "g.npy", voxel_size=1e-6, threshold=90).pore
+    above = read_image(tmp_path / "g.npy", voxel_size=1e-6, threshold=90, pore="above").pore
+    assert np.array_equal(below, grey < 90) and np.array_equal(above, ~below)
+
+
+def test_pore_value(tmp_path, im):
+    np.save(tmp_path / "l.npy", np.where(im, 255, 0).astype(np.uint8))
+    with pytest.raises(ImageError, match="pore value 1 not in the image.*--pore-value"):
+        read_image(tmp_path / "l.npy", voxel_size=1e-6)
+    assert np.array_equal(read_image(tmp_path / "l.npy", voxel_size=1e-6, pore_value=255).pore, im)
+    assert np.array_equal(read_image(tmp_path / "l.npy", voxel_size=1e-6, pore_value=0).pore, ~im)
+
+
+def test_raw(tmp_path, im):
+    a = im.astype(np.uint8)
+    a.ravel(order="F").tofile(tmp_path / "a.raw")
+    r = read_image(tmp_path / "a.raw", voxel_size=1e-6, shape="5,6,7", dtype="uint8")
+    assert np.array_equal(r.pore, im)
+    with pytest.raises(ImageError, match="needs --shape"):
+        read_image(tmp_path / "a.raw", voxel_size=1e-6)
+    with pytest.raises(ImageError, match="bytes but shape"):
+        read_image(tmp_path / "a.raw", voxel_size=1e-6, shape="5,6,8", dtype="uint8")
+
+
+@pytest.mark.parametrize("name,content,match", [
+    ("bad.h5", b"not an hdf5 file", "corrupt"),
+    ("bad.npz", b"PK\x03\x04garbage", "corrupt"),
+    ("bad.npy", b"\x93NUMPYgarbage", "corrupt"),
+    ("bad.tif", b"II*\x00garbage", "corrupt"),
+])
+def test_corrupt_files(tmp_path, name, content, match):
+    (tmp_path / name).write_bytes(content)
+    with pytest.raises(ImageError, match=match):
+        read_image(tmp_path / name, voxel_size=1e-6)
+
+
+def test_bad_arrays(tmp_path):
+    cases = {
+        "nan.npy": (np.full((3, 3, 3), np.nan), "NaN"),
+        "empty.npy": (np.zeros((0, 3, 3)), "empty"),
+        "flat.npy": (np.ones((3, 3)), "3D"),
+        "text.npy": (np.array([["a"]]).reshape(1, 1, 1), "not numeric"),
+        "labels.npy": (np.arange(27).reshape(3, 3, 3) % 3, "not binary"),
+    }
+    for name, (arr, match) in cases.items():
+        np.save(tmp_path / name, arr)
+        with pytest.raises(ImageError, match=match):
+            read_image(tmp_path / name, voxel_size=1e-6)
+
+
+def test_unknown_format_and_missing(tmp_path):
+    (tmp_path / "a.xyz").write_text("1")
+    with pytest.raises(ImageError, match="unknown image format"):
+        read_image(tmp_path / "a.xyz", voxel_size=1e-6)
+    with pytest.raises(ImageError, match="no such file"):
+        read_image(tmp_path / "nope.h5")
+
+
+def test_write_is_atomic(tmp_path, im, monkeypatch):
+    p = write_image(tmp_path / "keep.h5", im, 1e-6)
+    before = p.read_bytes()
+
+    def boom(*a, **k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(h5py.File, "create_dataset", boom)
+    with pytest.raises(RuntimeError):
+        write_image(p, ~im, 1e-6)
+    assert p.read_bytes() == before
+    assert [q.name for q in tmp_path.iterdir()] == ["keep.h5"]
+
+
+def test_connectivity_rules():
+    im = np.zeros((6, 6, 6), bool)
+    im[:, 1, 1] = True            # spans x
+    im[2, 1, 2:5] = True          # dead-end branch of it: stays
+    im[0:3, 4, 4] = True          # touches the inlet only: goes
+    im[3, 3, 3] = True            # isolated: goes
+    f = flowing_fluid(im, "x")
+    assert f[:, 1, 1].all() and f[2, 1, 2:5].all()
+    assert not f[0:3, 4, 4].any() and not f[3, 3, 3]
+    s = summarize(im, "x")
+    assert s.percolates and s.connected_porosity < s.porosity
+    assert not summarize(im, "y").percolates
+
+
+def test_periodic_winding():
+    im = np.zeros((6, 6, 6), bool)
+    im[:, 2, 2] = True            # wraps along x
+    im[1:5, 4, 4] = True          # touches no face: no winding
+    im[0, 0, :] = True            # wraps along z
+    f = percolating_fluid_periodic(im, "x")
+    assert f[:, 2, 2].all() and not f[1:5, 4, 4].any() and not f[0, 0, 3]
+    assert percolating_fluid_periodic(im, "z")[0, 0, :].all()
+    # a cluster spanning 0..n-1 without a periodic connection does not wrap
+    im2 = np.zeros((6, 6, 6), bool)
+    im2[0:3, 1, 1] = True
+    im2[2, 1:4, 1] = True
+    im2[2:6, 3, 1] = True         # touches x = 0 and x = 5, at different (y, z)
+    assert flowing_fluid(im2, "x").any()
+    assert not percolating_fluid_periodic(im2, "x").any()

@@ -1,0 +1,55 @@
+"""Symmetries of the discrete problem and conservation of mass."""
+import numpy as np
+import pytest
+
+from voxperm.generators import random_sphere_pack
+from voxperm.stokes import assemble, permeability, solve_system
+from voxperm.porespace import flowing_fluid
+
+
+@pytest.fixture(scope="module")
+def pack():
+    return random_sphere_pack((24, 20, 28), diameter=8, seed=3)
+
+
+def test_transposes_give_permuted_k(pack):
+    # Exact symmetry of the stencil: only the solver tolerance (1e-11) differs.
+    base = permeability(pack, 1e-6, axis="all", rtol=1e-11)
+    perm = (2, 0, 1)  # new x = old z, new y = old x, new z = old y
+    t = permeability(np.transpose(pack, perm), 1e-6, axis="all", rtol=1e-11)
+    for new, old in zip("xyz", ["xyz"[p] for p in perm]):
+        assert t.axes[new].k_m2 == pytest.approx(base.axes[old].k_m2, rel=1e-8)
+
+
+def test_mirror_gives_same_k(pack):
+    base = permeability(pack, 1e-6, axis="z", rtol=1e-11).axes["z"].k_m2
+    for ax in range(3):
+        m = permeability(np.flip(pack, axis=ax), 1e-6, axis="z", rtol=1e-11).axes["z"].k_m2
+        assert m == pytest.approx(base, rel=1e-8)
+
+
+def test_periodic_tensor_symmetric(pack):
+    r = permeability(pack, 1e-6, axis="all", bc="periodic", rtol=1e-10)
+    T = np.array(r.tensor_m2)
+    assert np.all(np.diag(T) > 0)
+    assert np.abs(T - T.T).max() <= 1e-6 * np.abs(T).max()
+    for i, a in enumerate("xyz"):
+        assert T[i, i] == pytest.approx(r.axes[a].k_m2, rel=1e-12)
+
+
+def test_mass_balance_and_divergence(pack):
+    rtol = 1e-9
+    fl = flowing_fluid(pack, 2)
+    system = assemble(fl, "walls", axis=2, wall="corner")
+    x, info = solve_system(system, rtol=rtol)
+    us, p = system.split(x)
+    # divergence of every pressure voxel, relative to the mean flux per face
+    G = [g.tocsc() for g in system.G]
+    div = -sum(G[d].T @ us[d] for d in range(3))
+    r = permeability(pack, 1e-6, axis="z", rtol=rtol).axes["z"]
+    scale = np.abs(us[2]).mean()
+    assert np.abs(div).max() <= 1e-6 * scale
+    assert abs(r.flux_in_m3s - r.flux_out_m3s) <= 1e-6 * r.flux_out_m3s
+    assert r.mass_balance_error <= 1e-6
+    # Darcy from the outlet flux and from the mean velocity agree
+    assert r.k_mean_velocity_m2 == pytest.approx(r.k_m2, rel=1e-6)
