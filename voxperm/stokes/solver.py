@@ -6,8 +6,8 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse.linalg import gmres
 
+from .krylov import gmres
 from .precond import StokesPreconditioner
 
 __all__ = ["ConvergenceError", "SolveInfo", "solve_system"]
@@ -74,8 +74,8 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int =
                  progress: bool = False, stall_window: int = 300, label: str = ""):
     """Solve ``K x = b`` for a :class:`~voxperm.stokes.mac.MacSystem`.
 
-    Restarted GMRES (right-preconditioned, so its residual is the true one)
-    with :class:`~voxperm.stokes.precond.StokesPreconditioner`.  After the solve
+    Restarted GMRES (:mod:`voxperm.stokes.krylov`; right-preconditioned, so
+    its residual is the true one) with :class:`~voxperm.stokes.precond.StokesPreconditioner`.  After the solve
     the true relative residual is recomputed; if it is still above ``rtol`` the
     solve continues from the current iterate (at most twice).
 
@@ -109,7 +109,6 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int =
     """
     if not (0 < rtol < 1):
         raise ValueError(f"rtol must be between 0 and 1, got {rtol}")
-    K = system.matrix()
     b = system.rhs()
     info = SolveInfo(dofs=system.dofs, schur=schur)
     bnorm = float(np.linalg.norm(b))
@@ -119,7 +118,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int =
     t0 = time.perf_counter()
     P = preconditioner or StokesPreconditioner(system, schur=schur)
     info.setup_seconds = time.perf_counter() - t0
-    M = P.as_linear_operator()
+    matvec = P.matvec
     bar = None
     if progress:
         from tqdm import tqdm
@@ -128,20 +127,19 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int =
     mon = _Monitor(bnorm, maxiter, stall_window, bar)
     x = np.zeros_like(b)
     t1 = time.perf_counter()
+    res = float("nan")
     try:
         for attempt in range(3):
             left = maxiter - len(mon.hist)
             if left <= 0:
                 break
-            # scipy counts maxiter in restart cycles
-            x, code = gmres(K, b, x0=x, rtol=rtol, atol=0.0, restart=restart,
-                            maxiter=max(1, -(-left // restart)), M=M, callback=mon,
-                            callback_type="pr_norm")
-            res = float(np.linalg.norm(b - K @ x)) / bnorm
+            x, _, _ = gmres(matvec, P.apply, b, x0=x, rtol=rtol, restart=restart, maxiter=left,
+                            callback=mon)
+            res = float(np.linalg.norm(b - matvec(x))) / bnorm
             if res <= rtol:
                 break
     except _Stop as s:
-        res = float(np.linalg.norm(b - K @ x)) / bnorm if np.all(np.isfinite(x)) else float("nan")
+        res = float(np.linalg.norm(b - matvec(x))) / bnorm if np.all(np.isfinite(x)) else float("nan")
         info.iterations, info.relative_residual, info.reason = s.n, res, s.reason
         info.solve_seconds = time.perf_counter() - t1
         info.history = mon.hist

@@ -1,0 +1,95 @@
+"""Restarted right-preconditioned GMRES with classical Gram-Schmidt (twice).
+
+scipy's GMRES orthogonalises vector by vector in Python; here the Arnoldi
+step is two matrix-vector products with the basis (BLAS level 2), which keeps
+the Krylov overhead small next to the AMG V-cycles.  With right
+preconditioning the monitored residual is the true residual of ``K x = b``
+(up to round-off), so the stopping test means what it says.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["gmres"]
+
+
+def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, callback=None):
+    """Solve ``K x = b`` with right-preconditioned restarted GMRES.
+
+    Parameters
+    ----------
+    matvec, precond : callable
+        ``v -> K v`` and ``v -> M^{-1} v``.
+    b : ndarray
+    x0 : ndarray, optional
+    rtol : float
+        Stop when ``||b - K x|| <= rtol ||b||``.
+    restart : int
+        Krylov vectors kept per cycle.
+    maxiter : int
+        Total iterations (preconditioned matrix-vector products).
+    callback : callable, optional
+        Called with the relative residual estimate after every iteration.
+
+    Returns
+    -------
+    x : ndarray
+    iterations : int
+    rel_residual : float
+        Relative residual estimated by the Arnoldi recurrence.
+    """
+    n = b.shape[0]
+    bnorm = np.linalg.norm(b)
+    x = np.zeros(n) if x0 is None else x0.copy()
+    if bnorm == 0:
+        return x, 0, 0.0
+    m = int(restart)
+    V = np.empty((m + 1, n))
+    it = 0
+    rel = np.inf
+    while it < maxiter:
+        r = b - matvec(x)
+        beta = np.linalg.norm(r)
+        rel = beta / bnorm
+        if rel <= rtol:
+            break
+        V[0] = r / beta
+        H = np.zeros((m + 1, m))
+        cs, sn = np.zeros(m), np.zeros(m)
+        g = np.zeros(m + 1)
+        g[0] = beta
+        k = 0
+        for k in range(m):
+            w = matvec(precond(V[k]))
+            h = V[:k + 1] @ w
+            w -= h @ V[:k + 1]
+            h2 = V[:k + 1] @ w  # second pass: orthogonality to round-off
+            w -= h2 @ V[:k + 1]
+            h += h2
+            hn = np.linalg.norm(w)
+            H[:k + 1, k] = h
+            H[k + 1, k] = hn
+            if hn > 0:
+                V[k + 1] = w / hn
+            for i in range(k):  # apply previous Givens rotations
+                t = cs[i] * H[i, k] + sn[i] * H[i + 1, k]
+                H[i + 1, k] = -sn[i] * H[i, k] + cs[i] * H[i + 1, k]
+                H[i, k] = t
+            d = np.hypot(H[k, k], H[k + 1, k])
+            cs[k], sn[k] = (1.0, 0.0) if d == 0 else (H[k, k] / d, H[k + 1, k] / d)
+            H[k, k] = d
+            H[k + 1, k] = 0.0
+            g[k + 1] = -sn[k] * g[k]
+            g[k] = cs[k] * g[k]
+            it += 1
+            rel = abs(g[k + 1]) / bnorm
+            if callback is not None:
+                callback(rel)
+            if rel <= rtol or it >= maxiter or hn == 0:
+                break
+        kk = k + 1
+        y = np.linalg.solve(np.triu(H[:kk, :kk]), g[:kk])
+        x += precond(y @ V[:kk])  # fixed preconditioner: one extra application per cycle
+        if rel <= rtol:
+            break
+    return x, it, rel
