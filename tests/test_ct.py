@@ -1,0 +1,38 @@
+"""Real micro-CT samples from ../shared/data/ct (skipped when absent)."""
+import numpy as np
+import pytest
+from conftest import FIBERFORM
+
+from voxperm.io import read_image
+from voxperm.stokes import permeability
+
+VOXEL = 5.345e-6
+
+
+def test_berea_subcube_xyz(berea):
+    # Fast case of the full-sample test below (same code path, 80³ corner).
+    r = permeability(berea[:80, :80, :80], VOXEL, axis="all")
+    for a in "xyz":
+        ax = r.axes[a]
+        assert ax.percolates and ax.converged and ax.relative_residual <= 1e-6
+        assert 10 < ax.k_mD < 1e5
+
+
+@pytest.mark.slow
+def test_berea_full_xyz_isotropic(berea):
+    # Berea is close to isotropic at the 1 mm scale: kx, ky, kz within 25 %.
+    r = permeability(berea, VOXEL, axis="all")
+    ks = np.array([r.axes[a].k_mD for a in "xyz"])
+    print("Berea 200^3 k (mD) x, y, z:", ks)
+    assert all(r.axes[a].converged for a in "xyz")
+    assert ks.max() / ks.min() <= 1.25
+
+
+def test_fiberform_tiff_threshold():
+    if not FIBERFORM.exists():
+        pytest.skip(f"shared CT sample absent: {FIBERFORM}")
+    im = read_image(FIBERFORM, voxel_size=1.3e-6, threshold=90, pore="below")
+    assert im.shape == (100, 100, 100)
+    assert im.porosity == pytest.approx(0.833, abs=0.002)
+    r = permeability(im.pore[:40, :40, :40], im.voxel_size, axis="z")
+    assert r.axes["z"].converged and r.axes["z"].k_m2 > 0
