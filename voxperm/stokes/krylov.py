@@ -1,7 +1,9 @@
-"""Restarted right-preconditioned GMRES with classical Gram-Schmidt (twice).
+"""Restarted right-preconditioned GMRES with classical Gram-Schmidt.
 
 scipy's GMRES orthogonalises vector by vector in Python; here the Arnoldi
-step is two matrix-vector products with the basis (BLAS level 2), which keeps
+step is two matrix-vector products with the basis (BLAS level 2), repeated
+once when the new vector lost more than 30 % of its norm (Kahan-Parlett
+"twice is enough"), which keeps
 the Krylov overhead small next to the AMG V-cycles.  With right
 preconditioning the monitored residual is the true residual of ``K x = b``
 (up to round-off), so the stopping test means what it says.
@@ -61,12 +63,15 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
         k = 0
         for k in range(m):
             w = matvec(precond(V[k]))
+            wn = np.linalg.norm(w)
             h = V[:k + 1] @ w
             w -= h @ V[:k + 1]
-            h2 = V[:k + 1] @ w  # second pass: orthogonality to round-off
-            w -= h2 @ V[:k + 1]
-            h += h2
             hn = np.linalg.norm(w)
+            if hn < 0.7 * wn:  # cancellation: a second pass restores orthogonality
+                h2 = V[:k + 1] @ w
+                w -= h2 @ V[:k + 1]
+                h += h2
+                hn = np.linalg.norm(w)
             H[:k + 1, k] = h
             H[k + 1, k] = hn
             if hn > 0:

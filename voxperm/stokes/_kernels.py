@@ -1,0 +1,54 @@
+"""numba kernels of the AMG cycle: parallel CSR products and block Gauss-Seidel.
+
+The smoother is a deterministic "hybrid" Gauss-Seidel: the rows are split in
+contiguous blocks, one per thread; inside a block the sweep is Gauss-Seidel,
+across blocks it uses the values from before the sweep (block Jacobi).  With
+one block it is exactly Gauss-Seidel; results do not depend on timing.
+"""
+import numba as nb
+import numpy as np
+
+
+@nb.njit(parallel=True, cache=True)
+def csr_matvec(indptr, indices, data, x, out):
+    n = indptr.shape[0] - 1
+    for i in nb.prange(n):
+        s = 0.0
+        for jj in range(indptr[i], indptr[i + 1]):
+            s += data[jj] * x[indices[jj]]
+        out[i] = s
+    return out
+
+
+@nb.njit(parallel=True, cache=True)
+def csr_residual(indptr, indices, data, x, b, out):
+    n = indptr.shape[0] - 1
+    for i in nb.prange(n):
+        s = b[i]
+        for jj in range(indptr[i], indptr[i + 1]):
+            s -= data[jj] * x[indices[jj]]
+        out[i] = s
+    return out
+
+
+@nb.njit(parallel=True, cache=True)
+def block_gauss_seidel(indptr, indices, data, diag, x, b, xold, nblocks, forward):
+    """One sweep of block-hybrid Gauss-Seidel, in place on ``x``."""
+    n = indptr.shape[0] - 1
+    xold[:] = x
+    size = (n + nblocks - 1) // nblocks
+    for blk in nb.prange(nblocks):
+        lo = blk * size
+        hi = min(n, lo + size)
+        for t in range(hi - lo):
+            i = lo + t if forward else hi - 1 - t
+            s = b[i]
+            for jj in range(indptr[i], indptr[i + 1]):
+                j = indices[jj]
+                if j != i:
+                    if lo <= j < hi:
+                        s -= data[jj] * x[j]
+                    else:
+                        s -= data[jj] * xold[j]
+            x[i] = s / diag[i]
+    return x
