@@ -144,3 +144,42 @@ def test_demo_sample_present():
     assert SAMPLE.exists()
     code, out, err = run("info", SAMPLE)
     assert code == 0 and "64 x 64 x 64" in out
+
+
+def test_wrong_dtype_and_unconverged(tmp_path, small):
+    p = tmp_path / "c.npy"
+    np.save(p, np.ones((4, 4, 4), dtype=np.complex64))
+    code, _, err = run("solve", p, "--voxel-size", "1e-6", "--quiet")
+    assert code == 2 and "not numeric" in err
+    # a solver stopped early is an error with its own exit code, not a silent k
+    code, out, err = run("solve", small, "--maxiter", "2", "--quiet")
+    assert code == 3 and "did not reach rtol" in err and "--maxiter" in err
+
+
+def test_checkpoint_and_resume(small, tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["solve", str(small), "--axis", "all", "--json", str(out), "--quiet"]) == 0
+    full = json.loads(out.read_text())
+    # simulate a run killed after the first axis: keep only x in the checkpoint
+    part = dict(full)
+    part["axes"] = {"x": full["axes"]["x"]}
+    out.write_text(json.dumps(part))
+    capsys.readouterr()
+    assert main(["solve", str(small), "--axis", "all", "--json", str(out), "--resume", "--quiet"]) == 0
+    assert "resuming: axes x already solved" in capsys.readouterr().out
+    again = json.loads(out.read_text())
+    assert list(again["axes"]) == ["x", "y", "z"]
+    for a in "xyz":
+        assert again["axes"][a]["k_m2"] == pytest.approx(full["axes"][a]["k_m2"], rel=1e-12)
+    assert again["axes"]["x"]["seconds"] == full["axes"]["x"]["seconds"]  # reused, not re-solved
+    # other settings: nothing reused
+    assert main(["solve", str(small), "--axis", "x", "--rtol", "1e-8", "--json", str(out),
+                 "--resume", "--quiet"]) == 0
+    assert "solving everything again" in capsys.readouterr().out
+    # periodic tensor survives a resume too
+    assert main(["solve", str(small), "--axis", "all", "--bc", "periodic", "--json", str(out),
+                 "--quiet"]) == 0
+    t1 = json.loads(out.read_text())["tensor_m2"]
+    assert main(["solve", str(small), "--axis", "all", "--bc", "periodic", "--json", str(out),
+                 "--resume", "--quiet"]) == 0
+    assert json.loads(out.read_text())["tensor_m2"] == t1

@@ -154,3 +154,14 @@ def test_gas_form_recovers_intrinsic_k(small_pack):
     assert gas.extra["flux_reference_m3s"] == pytest.approx(q0, rel=1e-12)
     with pytest.raises(ImageError, match="absolute"):
         permeability(small_pack, 1e-6, axis="z", fluid="gas", p_in=1.0, p_out=0.0)
+
+
+def test_unconverged_and_stalled_raise(small_pack):
+    from voxperm.stokes import ConvergenceError
+
+    with pytest.raises(ConvergenceError, match="did not reach rtol") as e:
+        permeability(small_pack, 1e-6, axis="z", maxiter=3)
+    assert e.value.info.iterations == 3 and not e.value.info.converged
+    # an unattainable tolerance stagnates at round-off: caught, not looped forever
+    with pytest.raises(ConvergenceError, match="stalled|did not reach"):
+        permeability(small_pack, 1e-6, axis="z", rtol=1e-30, maxiter=400)

@@ -9,7 +9,10 @@ import argparse
 import json
 import os
 import sys
+from dataclasses import asdict
 from pathlib import Path
+
+import numpy as np
 
 __all__ = ["main"]
 
@@ -88,38 +91,105 @@ def _print_table(res, im, out):
     print(f"peak memory {res.peak_memory_mb:.0f} MB", file=out)
 
 
+def _fingerprint(im, args) -> str:
+    """Identifies an image and the solve settings, so --resume only reuses matching axes."""
+    import hashlib
+
+    h = hashlib.sha256(np.packbits(im.pore).tobytes())
+    h.update(repr((im.shape, im.voxel_size, args.bc, args.fluid, args.p_in, args.p_out,
+                   args.viscosity, args.density, args.rtol, args.schur, args.wall,
+                   args.refine)).encode())
+    return h.hexdigest()[:16]
+
+
+def _axis_from_dict(name, d):
+    from dataclasses import fields
+
+    from .stokes import AxisResult
+
+    known = {f.name for f in fields(AxisResult)} - {"axis", "extra"}
+    return AxisResult(axis=name, **{k: v for k, v in d.items() if k in known},
+                      extra={k: v for k, v in d.items() if k not in known})
+
+
 def cmd_solve(args):
     from .stokes import permeability, refine_study
 
     im = _read(args)
-    kw = dict(axis=args.axis, bc=args.bc, viscosity=args.viscosity, fluid=args.fluid,
+    axes = ["x", "y", "z"] if args.axis == "all" else [args.axis]
+    kw = dict(bc=args.bc, viscosity=args.viscosity, fluid=args.fluid,
               p_in=args.p_in, p_out=args.p_out, density=args.density, rtol=args.rtol,
               maxiter=args.maxiter, schur=args.schur, wall=args.wall,
               progress=not args.quiet)
-    if args.refine and args.refine > 1:
-        if args.fields:
-            raise ValueError("--fields cannot be combined with --refine: solve once to write fields")
-        results, _ = refine_study(im.pore, im.voxel_size, levels=args.refine, **kw)
-        res = results[-1]
-        # report the image as given, with the extrapolation attached
-        base = results[0]
-        for name, r in base.axes.items():
-            r.extra.update(res.axes[name].extra)
-        res = base
-        res.peak_memory_mb = results[-1].peak_memory_mb
-    else:
-        res = permeability(im.pore, im.voxel_size, return_fields=bool(args.fields), **kw)
+    if args.refine and args.refine > 1 and args.fields:
+        raise ValueError("--fields cannot be combined with --refine: solve once to write fields")
+    if args.resume and not args.json:
+        raise ValueError("--resume needs --json OUT (the checkpoint of finished axes)")
+    fp = _fingerprint(im, args)
+    done = {}
+    if args.resume and Path(args.json).exists():
+        try:
+            old = json.loads(Path(args.json).read_text())
+        except (OSError, ValueError):
+            old = {}
+        if old.get("fingerprint") == fp:
+            done = {a: _axis_from_dict(a, d) for a, d in old.get("axes", {}).items() if a in axes}
+            if done:
+                print(f"resuming: axes {', '.join(done)} already solved in {args.json}")
+        elif old:
+            print(f"--resume: {args.json} was made from another image or other settings; "
+                  "solving everything again")
+    res, fields = None, {}
+    for a in axes:
+        if a in done:
+            continue
+        if args.refine and args.refine > 1:
+            results, _ = refine_study(im.pore, im.voxel_size, axis=a, levels=args.refine, **kw)
+            r = results[0]  # the image as given, with the extrapolation attached
+            r.axes[a].extra.update(results[-1].axes[a].extra)
+            r.peak_memory_mb = max(x.peak_memory_mb for x in results)
+        else:
+            r = permeability(im.pore, im.voxel_size, axis=a, return_fields=bool(args.fields), **kw)
+            fields.update(r.fields or {})
+        if res is None:
+            res = r
+        else:
+            res.axes.update(r.axes)
+            res.peak_memory_mb = max(res.peak_memory_mb, r.peak_memory_mb)
+        if args.json:  # checkpoint after every axis
+            _write_json(args.json, _solve_dict(res, done, axes, im, fp))
+    if res is None:  # everything came from the checkpoint
+        from .stokes.permeability import PermeabilityResult, peak_memory_mb
+
+        res = PermeabilityResult(shape=im.shape, voxel_size_m=im.voxel_size, porosity=im.porosity,
+                                 bc=args.bc, axes={}, peak_memory_mb=peak_memory_mb(),
+                                 fluid=args.fluid, viscosity_pa_s=args.viscosity,
+                                 p_in_pa=args.p_in, p_out_pa=args.p_out)
+    res.axes = {a: (done[a] if a in done else res.axes[a]) for a in axes}
+    if args.bc == "periodic" and len(axes) == 3:
+        cols = [res.axes[a].extra.get("tensor_column_m2") for a in axes]
+        if all(c is not None for c in cols):
+            res.tensor_m2 = np.array(cols).T.tolist()
     _print_table(res, im, sys.stdout)
-    data = res.to_dict()
-    data["source"] = im.source
     if args.json:
-        _write_json(args.json, data)
-    if args.fields and res.fields:
+        _write_json(args.json, _solve_dict(res, {}, axes, im, fp))
+    if args.fields and fields:
         from .io import write_fields
 
-        for p in write_fields(args.fields, im.pore, im.voxel_size, res.fields, im.origin):
+        for p in write_fields(args.fields, im.pore, im.voxel_size, fields, im.origin):
             print(f"fields written to {p}")
     return 0
+
+
+def _solve_dict(res, done, axes, im, fp):
+    data = res.to_dict()
+    for a, r in done.items():
+        data["axes"][a] = {k: v for k, v in asdict(r).items() if k not in ("axis", "extra")}
+        data["axes"][a].update(r.extra)
+    data["axes"] = {a: data["axes"][a] for a in axes if a in data["axes"]}
+    data["source"] = im.source
+    data["fingerprint"] = fp
+    return data
 
 
 def cmd_info(args):
@@ -174,6 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="tangential no-slip rule at staircase corners (default corner)")
     s.add_argument("--json", help="write the result as JSON to this file")
     s.add_argument("--fields", help="write velocity and pressure to OUT.h5 or OUT.vti")
+    s.add_argument("--resume", action="store_true",
+                   help="reuse the axes already solved in --json OUT (written after every axis)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_solve)
 

@@ -97,17 +97,21 @@ def parse_voxel_size(value, what="voxel size") -> tuple:
     return tuple(float(v) for v in vals)
 
 
+def _check_shape(arr):
+    if arr.ndim != 3:
+        raise ImageError(f"image must be 3D (nx, ny, nz), got {arr.ndim}D shape {arr.shape}; "
+                         "for a 2D slice make it a 1 x ny x nz volume (im[None])")
+    if arr.size == 0:
+        raise ImageError(f"image is empty (shape {arr.shape})")
+    return arr
+
+
 def check_pore(pore) -> np.ndarray:
     """Validate a pore array given directly (API use) and return it as bool.
 
     Accepts bool arrays and integer/float arrays holding only 0 and 1.
     """
-    arr = np.asarray(pore)
-    if arr.ndim != 3:
-        raise ImageError(f"image must be 3D (nx, ny, nz), got {arr.ndim}D shape {arr.shape}; "
-                         "for a 2D slice add an axis, e.g. im[None]")
-    if arr.size == 0:
-        raise ImageError(f"image is empty (shape {arr.shape})")
+    arr = _check_shape(np.asarray(pore))
     if arr.dtype == bool:
         return arr
     if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
@@ -141,12 +145,7 @@ def to_pore(arr, *, pore_value=None, threshold=None, pore="below") -> np.ndarray
     pore : {'below', 'above'}
         Pore is ``value < threshold`` ('below') or ``value >= threshold`` ('above').
     """
-    arr = np.asarray(arr)
-    if arr.ndim != 3:
-        raise ImageError(f"image must be 3D (nx, ny, nz), got {arr.ndim}D shape {arr.shape}; "
-                         "for a 2D slice save it as a 1 x ny x nz volume")
-    if arr.size == 0:
-        raise ImageError(f"image is empty (shape {arr.shape})")
+    arr = _check_shape(np.asarray(arr))
     if arr.dtype.kind not in "biuf":
         raise ImageError(f"image dtype {arr.dtype} is not numeric: store 0/1 labels or grey values")
     if arr.dtype.kind == "f" and not np.isfinite(arr).all():

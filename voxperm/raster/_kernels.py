@@ -3,6 +3,14 @@ import numba as nb
 import numpy as np
 
 
+@nb.njit(cache=True, inline="always")
+def _wrap(i, n, periodic):
+    """Index ``i`` folded into ``[0, n)`` when periodic, else -1 when outside."""
+    if periodic:
+        return i % n
+    return i if 0 <= i < n else -1
+
+
 @nb.njit(cache=True)
 def draw_spheres(solid, centres, radii, periodic):
     """Mark voxels whose centre lies inside any sphere (voxel units).
@@ -16,36 +24,20 @@ def draw_spheres(solid, centres, radii, periodic):
         cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
         r = radii[s]
         r2 = r * r
-        i0, i1 = int(np.floor(cx - r - 0.5)), int(np.ceil(cx + r - 0.5))
-        j0, j1 = int(np.floor(cy - r - 0.5)), int(np.ceil(cy + r - 0.5))
-        k0, k1 = int(np.floor(cz - r - 0.5)), int(np.ceil(cz + r - 0.5))
-        for i in range(i0, i1 + 1):
-            dx = i + 0.5 - cx
-            if dx * dx > r2:
+        for i in range(int(np.floor(cx - r - 0.5)), int(np.ceil(cx + r - 0.5)) + 1):
+            ii = _wrap(i, nx, periodic)
+            dx2 = (i + 0.5 - cx) ** 2
+            if ii < 0 or dx2 > r2:
                 continue
-            if periodic:
-                ii = i % nx
-            elif i < 0 or i >= nx:
-                continue
-            else:
-                ii = i
-            for j in range(j0, j1 + 1):
-                dy = j + 0.5 - cy
-                if dx * dx + dy * dy > r2:
+            for j in range(int(np.floor(cy - r - 0.5)), int(np.ceil(cy + r - 0.5)) + 1):
+                jj = _wrap(j, ny, periodic)
+                dxy2 = dx2 + (j + 0.5 - cy) ** 2
+                if jj < 0 or dxy2 > r2:
                     continue
-                if periodic:
-                    jj = j % ny
-                elif j < 0 or j >= ny:
-                    continue
-                else:
-                    jj = j
-                for k in range(k0, k1 + 1):
-                    dz = k + 0.5 - cz
-                    if dx * dx + dy * dy + dz * dz <= r2:
-                        if periodic:
-                            solid[ii, jj, k % nz] = True
-                        elif 0 <= k < nz:
-                            solid[ii, jj, k] = True
+                for k in range(int(np.floor(cz - r - 0.5)), int(np.ceil(cz + r - 0.5)) + 1):
+                    kk = _wrap(k, nz, periodic)
+                    if kk >= 0 and dxy2 + (k + 0.5 - cz) ** 2 <= r2:
+                        solid[ii, jj, kk] = True
     return solid
 
 

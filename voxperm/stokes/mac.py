@@ -101,11 +101,19 @@ class MacSystem:
 
     @property
     def n_u(self):
-        return [a.shape[0] for a in self.A]
+        return [r.shape[0] for r in self.rhs_u]
 
     @property
     def n_p(self) -> int:
-        return self.G[0].shape[1]
+        return int((self.pressure_index >= 0).sum()) if self._n_p is None else self._n_p
+
+    _n_p: int | None = field(default=None, repr=False)
+
+    def release_matrices(self):
+        """Drop ``A`` and ``G`` (a preconditioner holds its own copies) to save memory."""
+        self._n_p = self.n_p
+        self.A = None
+        self.G = None
 
     @property
     def dofs(self) -> int:

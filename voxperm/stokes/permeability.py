@@ -291,6 +291,7 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
                 # the matrix is the same for every forcing direction on the same cluster
                 cache = {key: pre}
         setup = time.perf_counter() - ts
+        system.release_matrices()
         x, info = solve_system(system, rtol=rtol, maxiter=maxiter, schur=schur,
                                preconditioner=pre, progress=progress, label=name)
         info.setup_seconds += setup
@@ -309,10 +310,10 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
             q_in = q_out = planes.mean()
             k_ref = mean_u  # unit body force
             k_mv = planes.mean() / A_ref
+            column = [float((us[i] * system.face_weight[i]).sum() * system.cell_volume / V_box)
+                      * h_ref**2 for i in range(3)]
             if tensor is not None:
-                for i in range(3):
-                    tensor[i, a] = ((us[i] * system.face_weight[i]).sum() * system.cell_volume
-                                    / V_box) * h_ref**2
+                tensor[:, a] = column
         spread = (planes.max() - planes.min()) / max(abs(planes).max(), 1e-300)
         k = k_ref * h_ref**2
         # physical flow of the requested drive: Q = k A dP / (mu L)
@@ -321,6 +322,8 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
         q_darcy = k * drive / (mu * L_phys)
         thin = thin_channel_fraction(system, us[a], a)
         extra = {"thin_channel_fraction": thin}
+        if bc == "periodic":
+            extra["tensor_column_m2"] = column  # mean flux of each component, per forcing
         message = ""
         if thin > 0.25:
             message = (f"{thin:.0%} of the flow along {name} passes through one-voxel-wide "

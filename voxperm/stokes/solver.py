@@ -10,7 +10,10 @@ import numpy as np
 from .krylov import gmres
 from .precond import StokesPreconditioner
 
-__all__ = ["ConvergenceError", "SolveInfo", "solve_system"]
+__all__ = ["ConvergenceError", "SolveInfo", "solve_system", "KRYLOV_MEMORY_BYTES"]
+
+KRYLOV_MEMORY_BYTES = 4 * 1024**3
+"""Memory budget of the GMRES basis used to choose the default restart length."""
 
 
 class ConvergenceError(RuntimeError):
@@ -69,7 +72,7 @@ class _Stop(Exception):
         self.reason, self.n, self.r = reason, n, r
 
 
-def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int = 40,
+def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int | None = None,
                  schur: str = "lsc", preconditioner: StokesPreconditioner | None = None,
                  progress: bool = False, stall_window: int = 300, label: str = ""):
     """Solve ``K x = b`` for a :class:`~voxperm.stokes.mac.MacSystem`.
@@ -86,8 +89,10 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int =
         Target true relative residual ``||b - Kx|| / ||b||``.
     maxiter : int
         Maximum number of Krylov iterations in all.
-    restart : int
-        GMRES restart length (memory: ``restart`` vectors of ``dofs`` floats).
+    restart : int, optional
+        GMRES restart length (memory: ``restart + 1`` vectors of ``dofs``
+        floats).  Default: 40, reduced so that the basis stays within
+        ``KRYLOV_MEMORY_BYTES`` (4 GB), but not below 15.
     schur : str
         Pressure Schur approximation, see :mod:`voxperm.stokes.precond`.
     preconditioner : StokesPreconditioner, optional
@@ -111,6 +116,8 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int =
         raise ValueError(f"rtol must be between 0 and 1, got {rtol}")
     b = system.rhs()
     info = SolveInfo(dofs=system.dofs, schur=schur)
+    if restart is None:
+        restart = int(min(40, max(15, KRYLOV_MEMORY_BYTES // (8 * max(b.size, 1)) - 1)))
     bnorm = float(np.linalg.norm(b))
     if bnorm == 0:
         info.converged, info.relative_residual, info.reason = True, 0.0, "zero right-hand side"

@@ -1,0 +1,34 @@
+"""Example: directional permeability of the Berea micro-CT sample, with its error.
+
+Reads ../shared/data/ct/berea_200.npz (True = pore, 5.345 µm voxels), solves a
+sub-cube along x, y, z with the paper's boundary conditions, and runs a
+resolution study along z.
+
+    .venv/bin/python examples/solve_berea.py [--size 100]
+"""
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from voxperm.stokes import permeability, refine_study
+
+here = Path(__file__).resolve().parent
+ap = argparse.ArgumentParser()
+ap.add_argument("--size", type=int, default=100)
+args = ap.parse_args()
+im = np.load(here.parent.parent / "shared" / "data" / "ct" / "berea_200.npz")["im"]
+sub = im[:args.size, :args.size, :args.size]
+res = permeability(sub, 5.345e-6, axis="all")
+print(f"porosity {res.porosity:.3f}")
+for a, r in res.axes.items():
+    print(f"k_{a} = {r.k_mD:8.1f} mD  ({r.iterations} iterations, residual {r.relative_residual:.1e}, "
+          f"{r.seconds:.1f} s, {r.dofs} unknowns)")
+kh = 0.5 * (res.axes["x"].k_mD + res.axes["y"].k_mD)
+print(f"k_v / k_h = {res.axes['z'].k_mD / kh:.3f}")
+small = sub[: args.size // 2, : args.size // 2, : args.size // 2]
+results, est = refine_study(small, 5.345e-6, axis="z", levels=2)
+e = est["z"]
+print(f"resolution study on {small.shape[0]}³ along z: k = {e.values[0] / 9.869233e-16:.1f} -> "
+      f"{e.values[1] / 9.869233e-16:.1f} mD (2x up-sampled), extrapolated "
+      f"{e.k_extrapolated / 9.869233e-16:.1f} mD, error estimate of the fine value {e.error_estimate:.1%}")
