@@ -185,6 +185,13 @@ def _face_sides(fluid, d, periodic, axis):
     return lo, hi
 
 
+def _rows_to_csr(cols, vals, ncols):
+    """CSR matrix from per-row column/value tables (column -1 = no entry)."""
+    mask = cols >= 0
+    indptr = np.concatenate([[0], np.cumsum(mask.sum(axis=1))])
+    return sp.csr_matrix((vals[mask], cols[mask], indptr), shape=(cols.shape[0], ncols))
+
+
 def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
              spacing=(1.0, 1.0, 1.0), force: int | None = None,
              p_in: float = 1.0, p_out: float = 0.0, wall: str = "mirror") -> MacSystem:
@@ -241,6 +248,7 @@ def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
     pid[pmask] = np.arange(n_p)
 
     A_list, G_list, fid_list, w_list, rhs_list = [], [], [], [], []
+    pad_mode = "wrap" if periodic else "constant"
     for d in range(3):
         lo, hi = _face_sides(fluid, d, periodic, axis)
         exists = lo & hi
@@ -248,94 +256,84 @@ def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
         fid = np.full(fshape, -1, dtype=np.int64)
         nu = int(exists.sum())
         fid[exists] = np.arange(nu)
-        w = np.ones(fshape)
+        coords = np.nonzero(exists)  # C order: the same order as the unknown numbers
+        w = np.ones(nu)
         if not periodic and d == axis:
-            idx = [slice(None)] * 3
-            idx[d] = 0
-            w[tuple(idx)] = 0.5
-            idx[d] = -1
-            w[tuple(idx)] = 0.5
-        diag = np.zeros(fshape)
-        rows, cols, vals = [], [], []
+            w[(coords[d] == 0) | (coords[d] == fshape[d] - 1)] = 0.5  # inlet/outlet half cells
+        # Neighbours through flat offsets in a one-cell padded copy (wrapped if periodic).
+        fidp = np.pad(fid, 1, mode=pad_mode, **({} if periodic else {"constant_values": -1}))
+        lop = np.pad(lo, 1, mode=pad_mode).ravel()
+        hip = np.pad(hi, 1, mode=pad_mode).ravel()
+        fidp = fidp.ravel()
+        pshape = tuple(n + 2 for n in fshape)
+        stride = (pshape[1] * pshape[2], pshape[2], 1)
+        base = ((coords[0] + 1) * pshape[1] + (coords[1] + 1)) * pshape[2] + (coords[2] + 1)
+        cols = np.full((nu, 7), -1, dtype=np.int64)
+        vals = np.zeros((nu, 7))
+        cols[:, 0] = np.arange(nu)
+        diag = np.zeros(nu)
+        slot = 1
         for e in range(3):
+            coef = np.full(nu, c[e]) if e == d else c[e] * w
             for s in (-1, 1):
-                nb = _shift(fid, e, s, periodic, -1)
-                has = exists & (nb >= 0)
-                coef = c[e] if e == d else c[e] * w
-                coef_arr = np.broadcast_to(coef, fshape)
-                rows.append(fid[has])
-                cols.append(nb[has])
-                vals.append(-coef_arr[has])
-                diag[has] += coef_arr[has]
-                missing = exists & (nb < 0)
+                nbidx = base + s * stride[e]
+                nb = fidp[nbidx]
+                has = nb >= 0
+                cols[has, slot] = nb[has]
+                vals[has, slot] = -coef[has]
+                slot += 1
+                diag[has] += coef[has]
+                missing = ~has
+                if periodic:
+                    inside = np.ones(nu, dtype=bool)
+                else:
+                    ce = coords[e] + s
+                    inside = (ce >= 0) & (ce < fshape[e])
                 if e == d:
                     if not periodic and d == axis:
-                        # beyond the inlet/outlet plane: zero viscous flux
-                        missing &= _inside(fshape, e, s)
+                        missing &= inside  # beyond the inlet/outlet plane: zero viscous flux
                     diag[missing] += c[e]
+                    continue
+                k = np.zeros(nu)
+                if periodic or e != axis:  # lateral box walls: mirror ghost
+                    k[missing & ~inside] = 2.0
+                m_in = missing & inside
+                if wall == "mirror":
+                    k[m_in] = 2.0
                 else:
-                    if periodic:
-                        inside = np.ones(fshape, dtype=bool)
-                    else:
-                        inside = _inside(fshape, e, s)
-                    if not periodic and e == axis:
-                        out_wall = np.zeros(fshape, dtype=bool)
-                    else:
-                        out_wall = missing & ~inside
-                    k = np.zeros(fshape)
-                    k[out_wall] = 2.0
-                    m_in = missing & inside
-                    if wall == "mirror":
-                        k[m_in] = 2.0
-                    else:
-                        nlo = _shift(lo, e, s, periodic, False)
-                        nhi = _shift(hi, e, s, periodic, False)
-                        solids = (~nlo).astype(np.int8) + (~nhi).astype(np.int8)
-                        # inlet/outlet half cells: their whole side is wall
-                        solids[w < 1] = 2
-                        k[m_in] = solids[m_in]
-                    diag += k * coef_arr
-        ids = fid[exists]
-        rows.append(ids)
-        cols.append(ids)
-        vals.append(diag[exists])
-        A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                          shape=(nu, nu))
-        A.sum_duplicates()
+                    solids = (~lop[nbidx]).astype(np.int8) + (~hip[nbidx]).astype(np.int8)
+                    solids[w < 1] = 2  # inlet/outlet half cells: their whole side is wall
+                    k[m_in] = solids[m_in]
+                diag += k * coef
+        vals[:, 0] = diag
+        A_list.append(_rows_to_csr(cols, vals, nu))
 
-        # Gradient block and boundary pressure terms.
+        # Gradient block (faces x pressures) and boundary pressure terms.
         if periodic:
-            p_hi = pid
-            p_lo = np.roll(pid, 1, axis=d)
+            p_hi = pid[coords]
+            lo_c = list(coords)
+            lo_c[d] = (coords[d] - 1) % shape[d]
+            p_lo = pid[tuple(lo_c)]
         else:
             pad = [(0, 0)] * 3
             pad[d] = (1, 1)
             pp = np.pad(pid, pad, constant_values=-1)
-            n = shape[d]
-            p_lo = np.take(pp, np.arange(0, n + 1), axis=d)
-            p_hi = np.take(pp, np.arange(1, n + 2), axis=d)
-        m_hi = exists & (p_hi >= 0)
-        m_lo = exists & (p_lo >= 0)
-        G = sp.csr_matrix(
-            (np.concatenate([np.full(m_hi.sum(), g[d]), np.full(m_lo.sum(), -g[d])]),
-             (np.concatenate([fid[m_hi], fid[m_lo]]), np.concatenate([p_hi[m_hi], p_lo[m_lo]]))),
-            shape=(nu, n_p))
+            p_lo = pp[coords]
+            hi_c = list(coords)
+            hi_c[d] = coords[d] + 1
+            p_hi = pp[tuple(hi_c)]
+        gcols = np.stack([p_hi, p_lo], axis=1)
+        gvals = np.tile([g[d], -g[d]], (nu, 1))
+        G_list.append(_rows_to_csr(gcols, gvals, n_p))
         rhs = np.zeros(nu)
         if periodic:
             if force == d:
-                rhs[:] = V * w[exists]
+                rhs[:] = V * w
         elif d == axis:
-            idx = [slice(None)] * 3
-            idx[d] = 0
-            inl = fid[tuple(idx)]
-            rhs[inl[inl >= 0]] += g[d] * p_in
-            idx[d] = -1
-            out = fid[tuple(idx)]
-            rhs[out[out >= 0]] -= g[d] * p_out
-        A_list.append(A)
-        G_list.append(G)
+            rhs[coords[d] == 0] += g[d] * p_in
+            rhs[coords[d] == fshape[d] - 1] -= g[d] * p_out
         fid_list.append(fid)
-        w_list.append(w[exists])
+        w_list.append(w)
         rhs_list.append(rhs)
 
     return MacSystem(shape=tuple(shape), spacing=tuple(h), bc=bc, axis=axis, A=A_list,

@@ -33,6 +33,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import LinearOperator
 
+from . import _kernels as kern
+
 __all__ = ["SCHUR_CHOICES", "StokesPreconditioner"]
 
 SCHUR_CHOICES = ("lsc", "simple", "identity")
@@ -48,6 +50,10 @@ def _amg(M, interpolation="classical"):
     from .amg import VCycle
 
     return VCycle(M, interpolation=interpolation)
+
+
+def _arrays(M):
+    return M.indptr, M.indices, np.asarray(M.data, dtype=np.float64)
 
 
 class StokesPreconditioner:
@@ -79,10 +85,21 @@ class StokesPreconditioner:
             L = (self.GT @ sp.diags(self.Dinv) @ self.G).tocsr()
             self._lap = _amg(L)
 
+        self._csr = {name: _arrays(getattr(self, name)) for name in ("A", "G", "GT")}
+
+    def _mul(self, name, x):
+        """Sparse product on all cores (numba), same result as ``self.<name> @ x``."""
+        ip, ix, d = self._csr[name]
+        return kern.csr_matvec(ip, ix, d, np.ascontiguousarray(x), np.empty(ip.shape[0] - 1))
+
     def matvec(self, x: np.ndarray) -> np.ndarray:
         """The saddle-point operator ``[[A, G], [G^T, 0]] x`` (no assembled copy)."""
         u, p = x[:self.n_u], x[self.n_u:]
-        return np.concatenate([self.A @ u + self.G @ p, self.GT @ u])
+        out = np.empty_like(x)
+        out[:self.n_u] = self._mul("A", u)
+        out[:self.n_u] += self._mul("G", p)
+        out[self.n_u:] = self._mul("GT", u)
+        return out
 
     def schur_inverse(self, rp: np.ndarray) -> np.ndarray:
         """Approximate ``(G^T A^{-1} G)^{-1} rp``."""
@@ -91,15 +108,17 @@ class StokesPreconditioner:
         y = self._lap(rp)
         if self.schur == "simple":
             return y
-        z = self.GT @ (self.Dinv * (self.A @ (self.Dinv * (self.G @ y))))
+        z = self._mul("GT", self.Dinv * self._mul("A", self.Dinv * self._mul("G", y)))
         return self._lap(z)
 
     def apply(self, r: np.ndarray) -> np.ndarray:
         """Apply the block upper-triangular preconditioner to a residual."""
         ru, rp = r[:self.n_u], r[self.n_u:]
         p = -self.schur_inverse(rp)
-        u = self._vel(ru - self.G @ p)
-        return np.concatenate([u, p])
+        out = np.empty_like(r)
+        out[:self.n_u] = self._vel(ru - self._mul("G", p))
+        out[self.n_u:] = p
+        return out
 
     def as_linear_operator(self) -> LinearOperator:
         n = self.n_u + self.n_p
