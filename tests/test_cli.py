@@ -183,3 +183,12 @@ def test_checkpoint_and_resume(small, tmp_path, capsys):
     assert main(["solve", str(small), "--axis", "all", "--bc", "periodic", "--json", str(out),
                  "--resume", "--quiet"]) == 0
     assert json.loads(out.read_text())["tensor_m2"] == t1
+
+
+def test_headless_solve_imports_no_plotting(small):
+    code = ("import sys; from voxperm.cli import main; main(['solve', %r, '--quiet']); "
+            "bad = [m for m in ('matplotlib', 'pyvista', 'vtk', 'porespy', 'openpnm') if m in sys.modules]; "
+            "print('IMPORTED', bad)") % str(small)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "IMPORTED []" in p.stdout

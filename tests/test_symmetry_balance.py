@@ -53,3 +53,20 @@ def test_mass_balance_and_divergence(pack):
     assert r.mass_balance_error <= 1e-6
     # Darcy from the outlet flux and from the mean velocity agree
     assert r.k_mean_velocity_m2 == pytest.approx(r.k_m2, rel=1e-6)
+
+
+def test_unknowns_only_for_flowing_fluid():
+    # isolated pores and dead clusters get no unknowns; the flowing cluster's
+    # voxels each get one pressure, and only fluid-fluid faces a velocity
+    im = np.zeros((10, 8, 8), bool)
+    im[:, 2:5, 2:5] = True          # flowing duct along x
+    im[3, 6, 6] = True              # isolated pore
+    im[0:4, 6:8, 0:2] = True        # touches the inlet only
+    fl = flowing_fluid(im, 0)
+    s = assemble(fl, "walls", axis=0)
+    n_vox = int(fl.sum())
+    assert n_vox == 90 and s.n_p == n_vox
+    faces_x = 11 * 9                # 9 interior + 2 boundary faces per column, 9 columns
+    faces_yz = 2 * 10 * 2 * 3       # two interior faces per row along y and along z
+    assert s.n_u == [faces_x, faces_yz // 2, faces_yz // 2]
+    assert s.dofs == n_vox + faces_x + faces_yz
