@@ -57,10 +57,6 @@ def _write_json(path, data):
             tmp.unlink()
 
 
-def _fmt(v, spec):
-    return format(v, spec) if v is not None else "-"
-
-
 def _print_table(res, im, out):
     vs = res.voxel_size_m
     vtxt = f"{vs[0]:.4g} m" if len(set(vs)) == 1 else "x".join(f"{v:.4g}" for v in vs) + " m"

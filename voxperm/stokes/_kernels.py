@@ -6,7 +6,6 @@ across blocks it uses the values from before the sweep (block Jacobi).  With
 one block it is exactly Gauss-Seidel; results do not depend on timing.
 """
 import numba as nb
-import numpy as np
 
 
 @nb.njit(parallel=True, cache=True)

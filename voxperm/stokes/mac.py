@@ -157,15 +157,6 @@ def _shift(arr, e, s, periodic, fill):
     return out
 
 
-def _inside(shape, e, s):
-    """Mask of positions whose neighbour at ``+s`` along ``e`` is inside the grid."""
-    m = np.ones(shape, dtype=bool)
-    idx = [slice(None)] * 3
-    idx[e] = slice(shape[e] - s, None) if s > 0 else slice(0, -s)
-    m[tuple(idx)] = False
-    return m
-
-
 def _face_sides(fluid, d, periodic, axis):
     """Fluid state of the low and high voxel of every face normal to ``d``.
 

@@ -46,10 +46,8 @@ class SolveInfo:
 class _Monitor:
     """Counts iterations and stops GMRES on divergence or stagnation."""
 
-    def __init__(self, bnorm, maxiter, stall_window, bar):
+    def __init__(self, stall_window, bar):
         self.hist = []
-        self.bnorm = bnorm
-        self.maxiter = maxiter
         self.window = stall_window
         self.bar = bar
 
@@ -131,12 +129,12 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
         from tqdm import tqdm
 
         bar = tqdm(desc=f"stokes {label}".strip(), unit="it", leave=False, file=sys.stderr)
-    mon = _Monitor(bnorm, maxiter, stall_window, bar)
+    mon = _Monitor(stall_window, bar)
     x = np.zeros_like(b)
     t1 = time.perf_counter()
     res = float("nan")
     try:
-        for attempt in range(3):
+        for _ in range(3):  # continue from x if the true residual is still above rtol
             left = maxiter - len(mon.hist)
             if left <= 0:
                 break
