@@ -52,6 +52,16 @@ def _amg(M, interpolation="classical"):
     return VCycle(M, interpolation=interpolation)
 
 
+def _block_diag_csr(blocks):
+    """Block-diagonal CSR matrix of square CSR blocks, without going through COO."""
+    offs = np.cumsum([0] + [b.shape[0] for b in blocks])
+    nnz = np.cumsum([0] + [b.nnz for b in blocks])
+    indptr = np.concatenate([[0]] + [b.indptr[1:] + nnz[i] for i, b in enumerate(blocks)])
+    indices = np.concatenate([b.indices + offs[i] for i, b in enumerate(blocks)])
+    data = np.concatenate([b.data for b in blocks])
+    return sp.csr_matrix((data, indices, indptr), shape=(offs[-1], offs[-1]))
+
+
 def _arrays(M):
     return M.indptr, M.indices, np.asarray(M.data, dtype=np.float64)
 
@@ -70,7 +80,7 @@ class StokesPreconditioner:
         if schur not in SCHUR_CHOICES:
             raise ValueError(f"unknown Schur approximation {schur!r}: use one of {SCHUR_CHOICES}")
         self.schur = schur
-        self.A = sp.block_diag(system.A, format="csr")
+        self.A = _block_diag_csr(system.A)
         self.G = sp.vstack(system.G, format="csr")
         self.GT = self.G.T.tocsr()
         self.n_u = self.A.shape[0]
@@ -82,7 +92,10 @@ class StokesPreconditioner:
         self._vel = _amg(self.A, interpolation="direct")
         self._lap = None
         if schur in ("lsc", "simple") and self.n_p:
-            L = (self.GT @ sp.diags(self.Dinv) @ self.G).tocsr()
+            G = self.G
+            DG = sp.csr_matrix((G.data * np.repeat(self.Dinv, np.diff(G.indptr)), G.indices,
+                                G.indptr), shape=G.shape)
+            L = (self.GT @ DG).tocsr()
             self._lap = _amg(L)
 
         self._csr = {name: _arrays(getattr(self, name)) for name in ("A", "G", "GT")}
