@@ -142,7 +142,10 @@ def cmd_solve(args):
         if args.refine and args.refine > 1:
             results, _ = refine_study(im.pore, im.voxel_size, axis=a, levels=args.refine, **kw)
             r = results[0]  # the image as given, with the extrapolation attached
-            r.axes[a].extra.update(results[-1].axes[a].extra)
+            fine = results[-1].axes[a].extra
+            r.axes[a].extra.update({k: v for k, v in fine.items()
+                                    if k.startswith(("k_extrapolated", "error_estimate",
+                                                     "richardson", "levels_"))})
             r.peak_memory_mb = max(x.peak_memory_mb for x in results)
         else:
             r = permeability(im.pore, im.voxel_size, axis=a, return_fields=bool(args.fields), **kw)
