@@ -26,9 +26,13 @@ for a, r in res.axes.items():
           f"{r.seconds:.1f} s, {r.dofs} unknowns)")
 kh = 0.5 * (res.axes["x"].k_mD + res.axes["y"].k_mD)
 print(f"k_v / k_h = {res.axes['z'].k_mD / kh:.3f}")
-small = sub[: args.size // 2, : args.size // 2, : args.size // 2]
+small = sub[:64, :64, :64]  # the study solves this and its 2x up-sampled copy (8x the voxels)
 results, est = refine_study(small, 5.345e-6, axis="z", levels=2)
 e = est["z"]
-print(f"resolution study on {small.shape[0]}³ along z: k = {e.values[0] / 9.869233e-16:.1f} -> "
-      f"{e.values[1] / 9.869233e-16:.1f} mD (2x up-sampled), extrapolated "
-      f"{e.k_extrapolated / 9.869233e-16:.1f} mD, error estimate of the fine value {e.error_estimate:.1%}")
+if not results[0].axes["z"].percolates:
+    print(f"the {small.shape[0]}³ corner does not percolate along z: no resolution study")
+else:
+    print(f"resolution study on {small.shape[0]}³ along z: k = {e.values[0] / 9.869233e-16:.1f} -> "
+          f"{e.values[1] / 9.869233e-16:.1f} mD (2x up-sampled), extrapolated "
+          f"{e.k_extrapolated / 9.869233e-16:.1f} mD, error estimate of the fine value "
+          f"{e.error_estimate:.1%}")
