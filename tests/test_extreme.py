@@ -165,3 +165,16 @@ def test_unconverged_and_stalled_raise(small_pack):
     # an unattainable tolerance stagnates at round-off: caught, not looped forever
     with pytest.raises(ConvergenceError, match="stalled|did not reach"):
         permeability(small_pack, 1e-6, axis="z", rtol=1e-30, maxiter=400)
+
+
+def test_stall_reports_the_residual_of_the_last_iterate(small_pack):
+    # stopping on stagnation keeps the iterations done: the reported true
+    # residual is that of the final iterate, not of the starting guess
+    from voxperm.porespace import flowing_fluid
+    from voxperm.stokes import ConvergenceError, assemble, solve_system
+
+    s = assemble(flowing_fluid(small_pack, 2), "walls", axis=2)
+    with pytest.raises(ConvergenceError, match="stalled") as e:
+        solve_system(s, rtol=1e-30, stall_window=20)
+    assert e.value.info.reason == "stalled"
+    assert e.value.info.relative_residual < 1e-10

@@ -31,7 +31,9 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
     maxiter : int
         Total iterations (preconditioned matrix-vector products).
     callback : callable, optional
-        Called with the relative residual estimate after every iteration.
+        Called with the relative residual estimate after every iteration; a
+        true return value stops the solve (``x`` is still updated with the
+        iterations done so far).
 
     Returns
     -------
@@ -49,7 +51,8 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
     V = np.empty((m + 1, n))
     it = 0
     rel = np.inf
-    while it < maxiter:
+    stop = False
+    while it < maxiter and not stop:
         r = b - matvec(x)
         beta = np.linalg.norm(r)
         rel = beta / bnorm
@@ -88,9 +91,9 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
             g[k] = cs[k] * g[k]
             it += 1
             rel = abs(g[k + 1]) / bnorm
-            if callback is not None:
-                callback(rel)
-            if rel <= rtol or it >= maxiter or hn == 0:
+            if callback is not None and callback(rel):
+                stop = True
+            if stop or rel <= rtol or it >= maxiter or hn == 0:
                 break
         kk = k + 1
         y = np.linalg.solve(np.triu(H[:kk, :kk]), g[:kk])

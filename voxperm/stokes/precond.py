@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import LinearOperator
 
 from . import _kernels as kern
 
@@ -132,7 +131,3 @@ class StokesPreconditioner:
         out[:self.n_u] = self._vel(ru - self._mul("G", p))
         out[self.n_u:] = p
         return out
-
-    def as_linear_operator(self) -> LinearOperator:
-        n = self.n_u + self.n_p
-        return LinearOperator((n, n), matvec=self.apply, dtype=float)

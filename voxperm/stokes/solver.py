@@ -44,12 +44,18 @@ class SolveInfo:
 
 
 class _Monitor:
-    """Counts iterations and stops GMRES on divergence or stagnation."""
+    """Counts iterations and asks GMRES to stop on divergence or stagnation.
+
+    ``reason`` is set (and True returned, which stops :func:`~voxperm.stokes.krylov.gmres`
+    with its iterate updated) when the residual estimate is not finite, grew
+    by 1e6, or did not fall by 10 % within ``stall_window`` iterations.
+    """
 
     def __init__(self, stall_window, bar):
         self.hist = []
         self.window = stall_window
         self.bar = bar
+        self.reason = None
 
     def __call__(self, rnorm):
         r = float(rnorm)
@@ -59,15 +65,10 @@ class _Monitor:
             self.bar.set_postfix_str(f"res {r:.1e}", refresh=False)
         n = len(self.hist)
         if not np.isfinite(r) or r > 1e6 * self.hist[0]:
-            raise _Stop("diverged", n, r)
-        if n > self.window and r > 0.9 * min(self.hist[:-self.window]):
-            raise _Stop("stalled", n, r)
-
-
-class _Stop(Exception):
-    def __init__(self, reason, n, r):
-        super().__init__(reason)
-        self.reason, self.n, self.r = reason, n, r
+            self.reason = "diverged"
+        elif n > self.window and r > 0.9 * min(self.hist[:-self.window]):
+            self.reason = "stalled"
+        return self.reason is not None
 
 
 def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int | None = None,
@@ -140,20 +141,20 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
                 break
             x, _, _ = gmres(matvec, P.apply, b, x0=x, rtol=rtol, restart=restart, maxiter=left,
                             callback=mon)
-            res = float(np.linalg.norm(b - matvec(x))) / bnorm
-            if res <= rtol:
+            res = float(np.linalg.norm(b - matvec(x))) / bnorm if np.all(np.isfinite(x)) else float("nan")
+            if res <= rtol or mon.reason:
                 break
-    except _Stop as s:
-        res = float(np.linalg.norm(b - matvec(x))) / bnorm if np.all(np.isfinite(x)) else float("nan")
-        info.iterations, info.relative_residual, info.reason = s.n, res, s.reason
-        info.solve_seconds = time.perf_counter() - t1
-        info.history = mon.hist
-        raise ConvergenceError(
-            f"Stokes solver {s.reason} after {s.n} iterations (relative residual {res:.2e}, "
-            f"target {rtol:.0e}): loosen --rtol or try --schur simple", info) from None
     finally:
         if bar is not None:
             bar.close()
+    if mon.reason:
+        n = len(mon.hist)
+        info.iterations, info.relative_residual, info.reason = n, res, mon.reason
+        info.solve_seconds = time.perf_counter() - t1
+        info.history = mon.hist
+        raise ConvergenceError(
+            f"Stokes solver {mon.reason} after {n} iterations (relative residual {res:.2e}, "
+            f"target {rtol:.0e}): loosen --rtol or try --schur simple", info)
     info.solve_seconds = time.perf_counter() - t1
     info.iterations = len(mon.hist)
     info.relative_residual = res
