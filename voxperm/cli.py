@@ -9,7 +9,7 @@ import argparse
 import json
 import os
 import sys
-from dataclasses import asdict
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -181,11 +181,8 @@ def cmd_solve(args):
 
 
 def _solve_dict(res, done, axes, im, fp):
-    data = res.to_dict()
-    for a, r in done.items():
-        data["axes"][a] = {k: v for k, v in asdict(r).items() if k not in ("axis", "extra")}
-        data["axes"][a].update(r.extra)
-    data["axes"] = {a: data["axes"][a] for a in axes if a in data["axes"]}
+    merged = {**done, **res.axes}
+    data = replace(res, axes={a: merged[a] for a in axes if a in merged}).to_dict()
     data["source"] = im.source
     data["fingerprint"] = fp
     return data
