@@ -105,13 +105,10 @@ class MacSystem:
 
     @property
     def n_p(self) -> int:
-        return int((self.pressure_index >= 0).sum()) if self._n_p is None else self._n_p
-
-    _n_p: int | None = field(default=None, repr=False)
+        return int((self.pressure_index >= 0).sum())
 
     def release_matrices(self):
         """Drop ``A`` and ``G`` (a preconditioner holds its own copies) to save memory."""
-        self._n_p = self.n_p
         self.A = None
         self.G = None
 
