@@ -1,7 +1,8 @@
-"""Command-line interface: ``voxperm solve`` and ``voxperm info``.
+"""Command-line interface: ``voxperm solve``, ``voxperm pack`` and ``voxperm info``.
 
 Exit codes: 0 success (a non-percolating image is a success with k = 0),
-2 bad input or usage, 3 the solver did not converge.
+2 bad input or usage, 3 numerical failure (the solver did not converge, the DEM
+integration blew up), 4 a pluviation did not settle within its time limit.
 """
 from __future__ import annotations
 
@@ -188,9 +189,93 @@ def _solve_dict(res, done, axes, im, fp):
     return data
 
 
+def _is_packing(path) -> bool:
+    path = Path(path)
+    if path.suffix.lower() not in (".h5", ".hdf5") or not path.is_file():
+        return False
+    import h5py
+    try:
+        with h5py.File(path, "r") as f:
+            return f.attrs.get("format") == "voxperm-packing" or "stages" in f
+    except OSError:
+        return False
+
+
+def cmd_pack(args):
+    from .dem import BlowUpError
+    from .dem.config import load_config
+    from .dem.pluviation import pluviate
+    from .io.packing import write_csv, write_packing
+
+    cfg = load_config(args.config).with_overrides(
+        seed=args.seed, n_particles=args.n_particles, diameter=args.diameter,
+        friction=args.friction, max_time=args.max_time,
+        checkpoint_interval=args.checkpoint_interval)
+    out = Path(args.out)
+    ckpt = out.with_name(out.name + ".ckpt")
+    if not args.quiet:
+        kinds = ", ".join(f"{c.name} ({c.shape}, {c.fraction:g})" for c in cfg.classes)
+        print(f"pluviation of {cfg.n_particles} grains: {kinds}; seed {cfg.seed}", file=sys.stderr)
+    try:
+        res = pluviate(cfg, progress=not args.quiet, checkpoint=ckpt, resume=args.resume)
+    except BlowUpError as e:
+        print(f"voxperm: error: {e}", file=sys.stderr)
+        return 3
+    sim = res.simulation
+    write_packing(out, res.assembly, sim.lo, sim.hi, sim.periodic, sim.walls, cfg.to_dict(),
+                  res.stats, res.log, seed=cfg.seed)
+    if args.csv:
+        write_csv(args.csv, res.assembly)
+    if args.json:
+        _write_json(args.json, res.stats)
+    st = res.stats
+    phi = st.get("porosity")
+    print(f"{st['n_particles']} grains, {st['steps']} steps in {st['seconds']:.1f} s "
+          f"({st['particle_steps_per_second'] / 1e6:.2f} M particle-steps/s); porosity "
+          f"{'n/a' if phi is None else f'{phi:.4f}'}, coordination {st['coordination_number']:.2f}; "
+          f"wrote {out}")
+    if not res.settled:
+        print(f"voxperm: error: not settled within stop.max_time = {cfg.max_time:g} s simulated "
+              f"(unbalanced ratio {st['unbalanced_ratio']:.3g}); the state is in {out} and the "
+              f"checkpoint {ckpt}: rerun with a larger --max-time and --resume", file=sys.stderr)
+        from .io.packing import write_checkpoint
+        write_checkpoint(ckpt, cfg, sim, res.log, st["seconds"])
+        return 4
+    if ckpt.exists():
+        ckpt.unlink()
+    return 0
+
+
+def cmd_info_packing(args):
+    from .dem.pluviation import pack_stats
+    from .dem.simulation import Settings, Simulation
+    from .io.packing import read_packing
+
+    pk = read_packing(args.image, stage=args.stage)
+    asm = pk.assembly
+    sim = Simulation(asm, pk.walls, lo=pk.lo, hi=pk.hi, periodic=pk.periodic, settings=Settings())
+    st = pack_stats(sim)
+    print(f"packing    {pk.source}")
+    print(f"bodies     {st['n_particles']} ({st['n_pebbles']} spheres/pebbles)")
+    for name, c in st["class_counts"].items():
+        print(f"class      {name}: {c}")
+    print(f"box        {' x '.join(f'{h - l:.4g}' for l, h in zip(pk.lo, pk.hi))} m, periodic "
+          f"{''.join(a for a, p in zip('xyz', pk.periodic) if p) or 'none'}")
+    phi = st.get("porosity")
+    print(f"porosity   {'n/a (' + st.get('porosity_note', '') + ')' if phi is None else f'{phi:.5f}'}"
+          + ("" if phi is None else f" (bed interior, {st['porosity_margin_m']:.3g} m from walls and surface)"))
+    print(f"coordination {st['coordination_number']:.3f} ({st['coordination_number_no_rattlers']:.3f} without rattlers)")
+    out = dict(source=pk.source, **st, seed=pk.attrs.get("seed"))
+    if args.json:
+        _write_json(args.json, out)
+    return 0
+
+
 def cmd_info(args):
     from .porespace import AXES, summarize
 
+    if _is_packing(args.image):
+        return cmd_info_packing(args)
     im = _read(args)
     vs = im.voxel_size
     print(f"image      {im.source}")
@@ -250,7 +335,24 @@ def build_parser() -> argparse.ArgumentParser:
     _add_read_options(i)
     i.add_argument("--bc", default="walls", choices=("walls", "periodic"))
     i.add_argument("--json", help="write the summary as JSON to this file")
+    i.add_argument("--stage", help="for a staged packing file: stage index or name")
     i.set_defaults(func=cmd_info)
+
+    k = sub.add_parser("pack", help="DEM pluviation of spheres and clumps into a packing (HDF5)")
+    k.add_argument("config", nargs="?", help="TOML configuration (default: the paper's homogeneous "
+                   "case, 5000 spheres of 9 um)")
+    k.add_argument("--out", required=True, help="packing file to write (.h5)")
+    k.add_argument("--seed", type=int, help="random seed (overrides the config)")
+    k.add_argument("--n-particles", type=int, help="number of grains")
+    k.add_argument("--diameter", type=float, help="fixed volume-equivalent diameter, m, for all classes")
+    k.add_argument("--friction", type=float, help="sliding friction coefficient")
+    k.add_argument("--max-time", type=float, help="simulated seconds before giving up")
+    k.add_argument("--checkpoint-interval", type=float, help="wall seconds between checkpoints")
+    k.add_argument("--resume", action="store_true", help="continue from OUT.ckpt if present")
+    k.add_argument("--csv", help="also write the spheres/pebbles as x,y,z,r CSV")
+    k.add_argument("--json", help="write run statistics as JSON")
+    k.add_argument("--quiet", action="store_true", help="no progress bar")
+    k.set_defaults(func=cmd_pack)
     return p
 
 
@@ -265,7 +367,7 @@ def main(argv=None) -> int:
     except ConvergenceError as e:
         print(f"voxperm: error: {e}", file=sys.stderr)
         return 3
-    except (ImageError, ValueError, OSError) as e:
+    except (ImageError, ValueError, OSError, KeyError) as e:
         print(f"voxperm: error: {e}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,185 @@
+"""Pluviation scenario: packing porosity, fabric, extremes, determinism, resume."""
+import os
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from voxperm.dem import Material
+from voxperm.dem.config import PackConfig
+from voxperm.dem.pluviation import pluviate
+from voxperm.dem.sampling import Distribution, GrainClass
+from voxperm.io.packing import read_packing, write_checkpoint
+
+D = 9e-6
+
+
+def _small(**kw):
+    """A small periodic bed of the paper's spheres (fast enough for CI)."""
+    base = dict(n_particles=500, box_size=(45e-6, 45e-6), periodic=True, release_height=10e-6,
+                check_interval=1000, max_time=30.0)
+    base.update(kw)
+    return PackConfig(**base)
+
+
+@pytest.fixture(scope="module")
+def frictional_bed():
+    return pluviate(_small(), progress=False)
+
+
+def test_frictional_spheres_porosity(frictional_bed):
+    # Issue target for pluviated monodisperse spheres with friction 0.5:
+    # porosity of the settled bed away from walls and surface in 0.38-0.44
+    # (random loose packing of frictional spheres is ~0.40-0.44).
+    res = frictional_bed
+    st = res.stats
+    assert res.settled
+    assert 0.38 <= st["porosity"] <= 0.44
+    assert st["lost_particles"] == 0
+    assert st["max_overlap_ratio"] < 0.01      # stiffness keeps overlaps below 1 % of r
+    assert st["coordination_number"] > 3.5
+    assert st["stokes_number"] < 0.1           # density scaling keeps settling overdamped
+
+
+def test_frictionless_spheres_porosity():
+    # Frictionless spheres settle close to random close packing: 0.36-0.39.
+    res = pluviate(_small(material=Material(kn=0.05, friction=0.0)), progress=False)
+    assert res.settled
+    assert 0.36 <= res.stats["porosity"] <= 0.39
+
+
+def test_log_and_stats(frictional_bed):
+    res = frictional_bed
+    keys = {"step", "time", "kinetic", "elastic", "contacts", "unbalanced_ratio", "kinetic_ratio"}
+    assert keys <= set(res.log[0])
+    assert res.log[-1]["unbalanced_ratio"] < 0.01 and res.log[-1]["kinetic_ratio"] < 1e-4
+    for k in ("n_particles", "steps", "seconds", "particle_steps_per_second", "porosity",
+              "coordination_number"):
+        assert k in res.stats
+
+
+def _inclination_deg(asm):
+    ax = asm.axes_world()[:, :, 0]          # body axis 0 = long axis a
+    return np.degrees(np.arcsin(np.clip(np.abs(ax[:, 2]), 0, 1)))
+
+
+def test_mixed_shapes_lie_flat():
+    # Plates, rods and spheres: long axes settle preferentially horizontal, so
+    # the mean inclination of the long axis to the horizontal is below the
+    # isotropic value pi/2 - 1 rad = 32.7 deg.  The release orientations are
+    # isotropic; the settled ones are measured.
+    classes = (
+        GrainClass("plate", 0.4, Distribution("fixed", value=D), "ellipsoid",
+                   Distribution("fixed", value=0.8), Distribution("fixed", value=0.3), n_pebbles=10),
+        GrainClass("elongated", 0.3, Distribution("fixed", value=D), "ellipsoid",
+                   Distribution("fixed", value=0.35), Distribution("fixed", value=0.9), n_pebbles=6),
+        GrainClass("spherical", 0.3, Distribution("fixed", value=D)),
+    )
+    cfg = _small(n_particles=300, classes=classes, box_size=(50e-6, 50e-6))
+    from voxperm.dem.pluviation import release_assembly
+    asm0, _ = release_assembly(cfg)
+    res = pluviate(cfg, progress=False)
+    asm = res.assembly
+    ns = ~asm.is_sphere
+    before = _inclination_deg(asm0)[ns].mean()
+    after = _inclination_deg(asm)[ns].mean()
+    assert res.stats["lost_particles"] == 0
+    assert abs(before - 32.7) < 4.0       # sanity: release is isotropic
+    assert after < 32.7 - 5.0
+
+
+def test_extreme_size_and_aspect_ratio():
+    # Size ratio 10:1 and aspect ratio 10:1 grains, with walls: none escapes.
+    classes = (
+        GrainClass("big", 0.05, Distribution("fixed", value=20e-6)),
+        GrainClass("small", 0.75, Distribution("fixed", value=2e-6)),
+        GrainClass("needle", 0.2, Distribution("fixed", value=4e-6), "ellipsoid",
+                   Distribution("fixed", value=0.1), Distribution("fixed", value=1.0), n_pebbles=10),
+    )
+    cfg = PackConfig(n_particles=200, classes=classes, box_size=(45e-6, 45e-6), release_height=5e-6,
+                     check_interval=1000, max_time=3.0)
+    res = pluviate(cfg, progress=False)
+    assert res.stats["lost_particles"] == 0
+    xyzr = res.assembly.spheres_xyzr()
+    assert np.all(xyzr[:, 0] - xyzr[:, 3] > -0.1 * xyzr[:, 3])
+    assert np.all(xyzr[:, 2] - xyzr[:, 3] > -0.1 * xyzr[:, 3])
+    assert res.stats["max_overlap_ratio"] < 0.1
+
+
+def test_stiff_contacts_no_blowup():
+    # kn x 1000: the automatic step shrinks by sqrt(1000) and the run is stable.
+    soft = _small(n_particles=100, max_time=0.05)
+    stiff = replace(soft, material=Material(kn=50.0))
+    from voxperm.dem.pluviation import make_simulation, release_assembly
+    a, top = release_assembly(soft)
+    d_soft = make_simulation(soft, a, top).dt
+    a2, top2 = release_assembly(stiff)
+    sim = make_simulation(stiff, a2, top2)
+    assert d_soft / sim.dt == pytest.approx(np.sqrt(1000), rel=1e-9)
+    sim.run(5000)
+    assert np.isfinite(sim.pos).all()
+
+
+def test_same_seed_bit_identical():
+    cfg = _small(n_particles=200, max_time=0.5)
+    a = pluviate(cfg, progress=False).assembly
+    b = pluviate(cfg, progress=False).assembly
+    c = pluviate(replace(cfg, seed=2), progress=False).assembly
+    assert np.array_equal(a.position, b.position) and np.array_equal(a.velocity, b.velocity)
+    assert not np.array_equal(a.position, c.position)
+
+
+def test_thread_count_does_not_change_results(tmp_path):
+    # Pair forces are evaluated once per pair and gathered per pebble, and the
+    # neighbour rows are sorted, so no sum depends on the thread schedule.
+    code = ("import numpy as np, sys; from voxperm.dem.config import PackConfig;"
+            "from voxperm.dem.pluviation import pluviate;"
+            "cfg = PackConfig(n_particles=200, box_size=(45e-6, 45e-6), periodic=True, "
+            "release_height=10e-6, check_interval=1000, max_time=0.3);"
+            "r = pluviate(cfg, progress=False); np.save(sys.argv[1], r.assembly.position)")
+    outs = []
+    for nt in (1, 2):
+        f = tmp_path / f"p{nt}.npy"
+        env = dict(os.environ, NUMBA_NUM_THREADS=str(nt))
+        subprocess.run([sys.executable, "-c", code, str(f)], check=True, env=env)
+        outs.append(np.load(f))
+    assert np.array_equal(outs[0], outs[1])
+
+
+def test_resume_is_bit_for_bit(tmp_path):
+    cfg = _small(n_particles=150, max_time=0.4, check_interval=500, checkpoint_interval=0.0)
+    full = pluviate(cfg, progress=False)
+    ck = tmp_path / "run.ckpt"
+    calls = []
+
+    class Stop(Exception):
+        pass
+
+    def interrupt(sim, log):
+        calls.append(sim.step)
+        if len(calls) == 3:
+            raise Stop
+
+    with pytest.raises(Stop):
+        pluviate(cfg, progress=False, checkpoint=ck, on_checkpoint=interrupt)
+    assert ck.exists()
+    resumed = pluviate(cfg, progress=False, checkpoint=ck, resume=True)
+    assert resumed.simulation.step == full.simulation.step
+    assert np.array_equal(resumed.assembly.position, full.assembly.position)
+    assert np.array_equal(resumed.assembly.quaternion, full.assembly.quaternion)
+    assert np.array_equal(resumed.assembly.velocity, full.assembly.velocity)
+    assert len(resumed.log) == len(full.log)
+
+
+def test_resume_refuses_other_config(tmp_path):
+    cfg = _small(n_particles=50, max_time=0.01)
+    res = pluviate(cfg, progress=False)
+    ck = tmp_path / "x.ckpt"
+    write_checkpoint(ck, cfg, res.simulation, res.log, 1.0)
+    other = replace(cfg, material=Material(kn=0.05, friction=0.1))
+    from voxperm.io.packing import PackingError
+    with pytest.raises(PackingError, match="different configuration"):
+        pluviate(other, progress=False, checkpoint=ck, resume=True)
+    assert read_packing(ck).state is not None

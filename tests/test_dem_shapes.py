@@ -1,0 +1,114 @@
+"""Clump templates, mass properties and shape sampling."""
+import numpy as np
+import pytest
+
+from voxperm.dem import clump_from_pebbles, ellipsoid_clump, read_pebble_file, sphere
+from voxperm.dem.sampling import Distribution, GrainClass, class_counts, sample_grains
+from voxperm.dem.shapes import ellipsoid_inertia, mass_properties, zingg_class
+
+
+@pytest.mark.parametrize("n", [100, 200])
+def test_ellipsoid_clump_mass_and_moments(n):
+    # Issue target: a 4:2:1 clump with many pebbles within 3 % of the solid
+    # ellipsoid's mass and principal moments.  Integration at 96 voxels along a
+    # is accurate to ~0.2 %, well inside the tolerance.
+    a, b, c = 4e-6, 2e-6, 1e-6
+    s = ellipsoid_clump(a, b, c, n, resolution=96)
+    v, I = ellipsoid_inertia(a, b, c)
+    assert s.volume == pytest.approx(v, rel=0.03)
+    assert np.allclose(s.inertia, I, rtol=0.03)
+    assert np.allclose(s.semi_axes, [a, b, c])
+    # principal frame: long axis first, centre of mass at the origin
+    assert np.all(np.diff(s.inertia) > 0)
+    vol, com, J = mass_properties(s.offsets, s.radii, 96)
+    assert np.allclose(com, 0, atol=5e-3 * c)   # grid placement error of the integration
+    assert np.allclose(J - np.diag(np.diag(J)), 0, atol=1e-3 * J.max())
+
+
+def test_inscribed_clump_lies_inside_the_ellipsoid():
+    a, b, c = 4.0, 2.0, 1.0
+    s = ellipsoid_clump(a, b, c, 50, fit="inscribed")
+    # every pebble inside: the farthest point of each ball along random directions
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(200, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    pts = s.offsets[:, None, :] + s.radii[:, None, None] * u[None]
+    q = (pts[..., 0] / a) ** 2 + (pts[..., 1] / b) ** 2 + (pts[..., 2] / c) ** 2
+    assert q.max() <= 1 + 1e-9
+    assert s.volume < 4 / 3 * np.pi * a * b * c
+
+
+def test_sphere_exact_and_single_pebble():
+    s = sphere(2.0)
+    assert s.volume == pytest.approx(4 / 3 * np.pi * 8)
+    assert s.inertia == pytest.approx([0.4 * s.volume * 4] * 3)
+    assert s.is_sphere and s.n_pebbles == 1
+    assert ellipsoid_clump(1, 1, 1, 10).is_sphere
+
+
+def test_user_template_dumbbell(tmp_path):
+    # Two touching spheres of radius r (no overlap): mass 2 m, moments about
+    # the axis 2 (2/5 m r^2) and across it 2 (2/5 m r^2 + m r^2).  The file is
+    # rotated and shifted; the template comes back in its principal frame.
+    r = 1.0
+    th = 0.7
+    axis = np.array([np.cos(th), np.sin(th), 0.3])
+    axis /= np.linalg.norm(axis)
+    c0 = np.array([5.0, -2.0, 1.0])
+    pts = np.array([c0 - r * axis, c0 + r * axis])
+    f = tmp_path / "dumbbell.csv"
+    f.write_text("x,y,z,r\n# two balls\n" + "\n".join(f"{p[0]},{p[1]},{p[2]},{r}" for p in pts))
+    s = read_pebble_file(f, resolution=128)
+    m = 4 / 3 * np.pi * r ** 3
+    assert s.volume == pytest.approx(2 * m, rel=0.01)
+    assert s.inertia == pytest.approx([2 * 0.4 * m * r * r, 2 * (1.4 * m * r * r),
+                                      2 * (1.4 * m * r * r)], rel=0.01)
+    assert np.allclose(np.abs(s.offsets[:, 0]), r, rtol=1e-2)
+    assert np.allclose(s.offsets[:, 1:], 0, atol=2e-2)
+    assert s.semi_axes == pytest.approx([2 * r, r, r], rel=1e-2)
+
+
+def test_template_errors(tmp_path):
+    bad = tmp_path / "bad.txt"
+    bad.write_text("x y z\n1 2 3\n")
+    with pytest.raises(ValueError, match="x, y, z, r"):
+        read_pebble_file(bad)
+    with pytest.raises(ValueError, match="non-positive"):
+        clump_from_pebbles([[0, 0, 0, -1], [1, 0, 0, 1]])
+
+
+def test_zingg_classes():
+    assert zingg_class(0.9, 0.9) == "spheroid"
+    assert zingg_class(0.9, 0.3) == "disc"
+    assert zingg_class(0.3, 0.9) == "rod"
+    assert zingg_class(0.3, 0.3) == "blade"
+
+
+def test_sampling_fractions_sizes_and_ratios():
+    rng = np.random.default_rng(5)
+    classes = [
+        GrainClass("plate", 0.3, Distribution("lognormal", median=8e-6, sigma=0.3, min=4e-6, max=16e-6),
+                   "ellipsoid", Distribution("uniform", min=0.7, max=0.9),
+                   Distribution("uniform", min=0.15, max=0.25), n_pebbles=12),
+        GrainClass("spherical", 0.7, Distribution("uniform", min=5e-6, max=10e-6)),
+    ]
+    idx, shapes = sample_grains(classes, 400, rng)
+    assert list(class_counts([0.3, 0.7], 400)) == [120, 280]
+    assert np.bincount(idx).tolist() == [120, 280]
+    plates = [s for k, s in zip(idx, shapes) if k == 0]
+    d = np.array([s.equivalent_diameter for s in plates])
+    # the clump is volume-fitted, so its equivalent diameter is the drawn one (~1 %)
+    assert d.min() >= 4e-6 * 0.98 and d.max() <= 16e-6 * 1.02
+    ab = np.array([s.semi_axes for s in plates])
+    e = ab[:, 1] / ab[:, 0]
+    f = ab[:, 2] / ab[:, 1]
+    assert e.min() >= 0.7 - 1e-9 and e.max() <= 0.9 + 1e-9
+    assert f.min() >= 0.15 - 1e-9 and f.max() <= 0.25 + 1e-9
+    assert set(zingg_class(e, f)) == {"disc"}
+
+
+def test_distribution_errors():
+    with pytest.raises(ValueError, match="needs min, max"):
+        Distribution.parse({"distribution": "uniform"}, "size")
+    with pytest.raises(ValueError, match="one of"):
+        Distribution.parse({"distribution": "weibull", "value": 1}, "size")

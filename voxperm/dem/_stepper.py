@@ -1,0 +1,201 @@
+"""The time loop (numba): kick, drift, neighbour rebuild, forces, kick; checks.
+
+Called by :meth:`voxperm.dem.simulation.Simulation.run` in chunks of steps; all
+state is passed in and returned, nothing is global.
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from ._contact import pair_constants, series
+from ._forces import HIST, gather, pair_forces
+from ._motion import body_sums, drag_factors, drift, kick, omega_world, pebble_positions
+from ._neighbors import carry_history, reverse_list, verlet_list
+
+# status codes returned by advance()
+OK = 0
+BLOWUP_OVERLAP = 1
+BLOWUP_NONFINITE = 2
+BLOWUP_ENERGY = 3
+
+CHECK_EVERY = 32
+
+
+@nb.njit(cache=True)
+def _max_disp2(ppos, ref, box, periodic):
+    best = 0.0
+    for i in range(ppos.shape[0]):
+        s = 0.0
+        for a in range(3):
+            d = ppos[i, a] - ref[i, a]
+            if periodic[a]:
+                d -= box[a] * np.rint(d / box[a])
+            s += d * d
+        if s > best:
+            best = s
+    return best
+
+
+@nb.njit(cache=True)
+def list_bounds(ppos, prad, lo, hi, periodic, pad):
+    """Cell-grid bounds: the box on periodic axes, the pebbles' extent otherwise."""
+    glo = lo.copy()
+    ghi = hi.copy()
+    for a in range(3):
+        if not periodic[a]:
+            mn = np.inf
+            mx = -np.inf
+            for i in range(ppos.shape[0]):
+                mn = min(mn, ppos[i, a])
+                mx = max(mx, ppos[i, a])
+            glo[a] = mn - pad
+            ghi[a] = mx + pad
+    return glo, ghi
+
+
+@nb.njit(cache=True)
+def build_list(ppos, prad, pbody, lo, hi, periodic, skin, cell, start_old, nbr_old, hist_old):
+    glo, ghi = list_bounds(ppos, prad, lo, hi, periodic, 1e-12 + 0.5 * cell)
+    start, nbr = verlet_list(ppos, prad, pbody, glo, ghi, periodic, skin, cell)
+    hist = np.zeros((nbr.shape[0], HIST))
+    carry_history(start_old, nbr_old, hist_old, start, nbr, hist)
+    rstart, rk = reverse_list(start, nbr, ppos.shape[0])
+    return start, nbr, hist, rstart, rk
+
+
+@nb.njit(cache=True)
+def critical_dt(pbody, prad, pstart, mass, inertia, is_sphere, fixed_rot, bradius, kn_b, ks_b,
+                start, nbr, ov, wov, wall_kn):
+    """Smallest sqrt(m/k) over bodies, with k the body's summed contact stiffness
+    (translation, plus ks * lever^2 * m / I for rotation); a body without
+    contacts counts one contact with a rigid wall.  See :mod:`voxperm.dem.timestep`."""
+    nb_ = mass.shape[0]
+    kt = np.zeros(nb_)
+    kr = np.zeros(nb_)
+    for i in range(prad.shape[0]):
+        bi = pbody[i]
+        for k in range(start[i], start[i + 1]):
+            if ov[k] <= 0.0:
+                continue
+            bj = pbody[nbr[k]]
+            kn = series(kn_b[bi], kn_b[bj])
+            ks = series(ks_b[bi], ks_b[bj])
+            kt[bi] += kn + ks
+            kt[bj] += kn + ks
+            kr[bi] += ks * bradius[bi] ** 2
+            kr[bj] += ks * bradius[bj] ** 2
+        for w in range(wov.shape[1]):
+            if wov[i, w] > 0.0:
+                kn = kn_b[bi] if wall_kn[w] <= 0.0 else series(kn_b[bi], wall_kn[w])
+                kt[bi] += kn + ks_b[bi]
+                kr[bi] += ks_b[bi] * bradius[bi] ** 2
+    best = np.inf
+    for b in range(nb_):
+        k_t = kt[b]
+        k_r = kr[b]
+        if k_t == 0.0:
+            k_t = kn_b[b] + ks_b[b]
+            k_r = ks_b[b] * bradius[b] ** 2
+        w2 = k_t / mass[b]
+        if not fixed_rot[b]:
+            imin = inertia[b, 0] if is_sphere[b] else min(inertia[b, 0], min(inertia[b, 1], inertia[b, 2]))
+            w2 += k_r / imin
+        if w2 > 0.0:
+            best = min(best, 1.0 / math.sqrt(w2))
+    return best
+
+
+@nb.njit(cache=True)
+def _check(vel, ppos, prad, nbr, start, ov, max_overlap):
+    for b in range(vel.shape[0]):
+        for a in range(3):
+            if not math.isfinite(vel[b, a]):
+                return BLOWUP_NONFINITE, float(b)
+    worst = 0.0
+    for i in range(prad.shape[0]):
+        for k in range(start[i], start[i + 1]):
+            if ov[k] > 0.0:
+                r = min(prad[i], prad[nbr[k]])
+                worst = max(worst, ov[k] / r)
+    if worst > max_overlap:
+        return BLOWUP_OVERLAP, worst
+    return OK, worst
+
+
+@nb.njit(cache=True)
+def advance(nsteps, dt, t, step, bodies, pebbles, nlist, walls, fluid, gravity,
+            lo, hi, periodic, skin, cell, safety, auto_dt, max_overlap, ke_limit):
+    """Run ``nsteps`` velocity-Verlet steps.  Returns
+    ``(status, info, dt, t, step, nlist)``; ``status`` is OK or a BLOWUP code
+    (then ``step`` is the failing step and ``info`` the offending value)."""
+    (pos, vel, angmom, quat, force, torque, omega, mass, inertia, weight, drag_d, bradius,
+     kn_b, ks_b, zeta_b, mu_b, mur_b, is_sphere, fixed, fixed_rot, pstart) = bodies
+    ppos, prad, pbody, poff, pf, pt = pebbles
+    start, nbr, hist, rstart, rk, pconst, fc, xc, tq, ov, ref = nlist
+    wall_p, wall_n, wall_v, wall_kn, wall_mu, whist, wf, wov = walls
+    fluid_rho, fluid_mu, local_damping = fluid[0], fluid[1], fluid[2]
+    box = hi - lo
+    status = OK
+    info = 0.0
+    vpred = np.empty_like(vel)
+    lpred = np.empty_like(angmom)
+    fac = np.empty((vel.shape[0], 8))
+    h_rot = -1.0
+    for s in range(nsteps):
+        h = 0.5 * dt
+        drag_factors(vel, mass, inertia, is_sphere, drag_d, fluid_rho, fluid_mu, h, fac, h != h_rot)
+        h_rot = h
+        kick(vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
+             local_damping, omega, vel, angmom)
+        drift(pos, vel, quat, angmom, inertia, is_sphere, fixed, fixed_rot, dt, lo, hi, periodic)
+        for w in range(wall_p.shape[0]):
+            for a in range(3):
+                wall_p[w, a] += wall_v[w, a] * dt
+        pebble_positions(pos, quat, is_sphere, pstart, poff, ppos)
+        rebuilt = False
+        if 4.0 * _max_disp2(ppos, ref, box, periodic) > skin * skin:
+            start, nbr, hist, rstart, rk = build_list(ppos, prad, pbody, lo, hi, periodic, skin,
+                                                      cell, start, nbr, hist)
+            pconst = pair_constants(pbody, prad, nbr, start, mass, kn_b, ks_b, zeta_b, mu_b, mur_b)
+            K = nbr.shape[0]
+            fc = np.zeros((K, 3))
+            xc = np.zeros((K, 3))
+            tq = np.zeros((K, 6))
+            ov = np.zeros(K)
+            ref = ppos.copy()
+            rebuilt = True
+        # velocities predicted at the end of the step, for the dashpots
+        kick(vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
+             local_damping, omega, vpred, lpred)
+        omega_world(quat, lpred, inertia, is_sphere, fixed_rot, omega)
+        pair_forces(ppos, prad, pbody, pos, vpred, omega, is_sphere, pconst, start, nbr, hist, fc, xc, tq, ov,
+                    box, periodic, dt)
+        gather(ppos, prad, pbody, pos, vpred, omega, mass, kn_b, ks_b, zeta_b, mu_b, mur_b,
+               start, rstart, rk, fc, tq, ov, wall_p, wall_n, wall_v, wall_kn, wall_mu,
+               whist, wf, wov, box, periodic, dt, pf, pt)
+        body_sums(pf, pt, pstart, weight, gravity, force, torque)
+        if local_damping > 0.0:
+            omega_world(quat, angmom, inertia, is_sphere, fixed_rot, omega)
+        kick(vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
+             local_damping, omega, vel, angmom)
+        t += dt
+        step += 1
+        if rebuilt or step % CHECK_EVERY == 0:
+            status, info = _check(vel, ppos, prad, nbr, start, ov, max_overlap)
+            if status == OK and ke_limit > 0.0:
+                ke = 0.0
+                for b in range(vel.shape[0]):
+                    ke += 0.5 * mass[b] * (vel[b, 0] ** 2 + vel[b, 1] ** 2 + vel[b, 2] ** 2)
+                if ke > ke_limit:
+                    status = BLOWUP_ENERGY
+                    info = ke
+            if status != OK:
+                break
+        if rebuilt and auto_dt:
+            dt = safety * critical_dt(pbody, prad, pstart, mass, inertia, is_sphere, fixed_rot,
+                                      bradius, kn_b, ks_b, start, nbr, ov, wov, wall_kn)
+    omega_world(quat, angmom, inertia, is_sphere, fixed_rot, omega)
+    return status, info, dt, t, step, (start, nbr, hist, rstart, rk, pconst, fc, xc, tq, ov, ref)

@@ -1,0 +1,246 @@
+"""Pluviation configuration (TOML) and its defaults.
+
+The defaults are the paper's homogeneous case (section 4.1): monodisperse
+spheres of 9 µm diameter released from 200 µm in water.  The paper does not give
+its DEM parameters; ours are documented in ``examples/pack_paper_homogeneous.toml``
+and in :data:`DEFAULT_TOML`.  Every key is optional::
+
+    seed = 1
+    n_particles = 5000
+
+    [box]
+    size = [120e-6, 120e-6]   # lateral extent x, y (m); the floor is z = 0
+    periodic = false          # periodic x, y instead of lateral walls
+    release_height = 200e-6   # bottom of the release zone above the floor (m)
+    release_fraction = 0.35   # solid fraction of the grains' bounding spheres there
+
+    [material]                # see voxperm.dem.particles.Material
+    density = 2650.0
+    kn = 0.03                 # N/m per particle (or youngs_modulus = ... in Pa)
+    stiffness_ratio = 1.0     # ks / kn
+    friction = 0.5
+    rolling_friction = 0.0
+    restitution = 0.5
+
+    [fluid]                   # omit, or enabled = false, for a dry fall
+    density = 1000.0
+    viscosity = 1.0e-3
+
+    [integration]
+    safety = 0.5              # dt = safety * sqrt(m / k)
+    density_scaling = 3000    # inertial mass x 3000 (grain Stokes number ~0.3 < 1)
+    local_damping = 0.0
+    gravity = 9.81
+    skin = 0.2                # Verlet skin / smallest pebble diameter
+
+    [stop]
+    unbalanced_ratio = 0.01   # mean net force / mean contact force
+    kinetic_ratio = 1e-4      # kinetic energy / that of all grains at terminal speed
+    check_interval = 2000     # steps between checks (and log lines)
+    max_time = 60.0           # simulated seconds before giving up
+    checkpoint_interval = 60  # wall-clock seconds between checkpoints
+
+    [[class]]                 # one table per grain class (see voxperm.dem.sampling)
+    name = "spherical"
+    fraction = 1.0
+    shape = "sphere"          # or "ellipsoid" (elongation, flatness, n_pebbles) or "template"
+    size = 9e-6               # volume-equivalent diameter: a number or a distribution table
+"""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from .particles import Material
+from .sampling import Distribution, GrainClass
+from .simulation import Fluid
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["PackConfig", "load_config", "parse_config", "DEFAULT_TOML", "ConfigError"]
+
+
+class ConfigError(ValueError):
+    """A configuration file or override is invalid."""
+
+
+DEFAULT_TOML = __doc__[__doc__.index("    seed = 1"):].replace("\n    ", "\n").lstrip()
+
+
+@dataclass(frozen=True)
+class PackConfig:
+    """A pluviation run (see the module docstring for the TOML keys)."""
+
+    seed: int = 1
+    n_particles: int = 5000
+    box_size: tuple = (120e-6, 120e-6)
+    periodic: bool = False
+    release_height: float = 200e-6
+    release_fraction: float = 0.35
+    material: Material = field(default_factory=lambda: Material(kn=0.03))
+    fluid: Fluid | None = field(default_factory=Fluid)
+    safety: float = 0.5
+    density_scaling: float = 3000.0
+    local_damping: float = 0.0
+    gravity: float = 9.81
+    skin: float = 0.2
+    unbalanced_ratio: float = 0.01
+    kinetic_ratio: float = 1e-4
+    check_interval: int = 2000
+    max_time: float = 60.0
+    checkpoint_interval: float = 60.0
+    classes: tuple = (GrainClass("spherical", 1.0, Distribution("fixed", value=9e-6)),)
+    base_dir: str | None = None
+
+    def __post_init__(self):
+        if self.n_particles < 1:
+            raise ConfigError("n_particles must be >= 1")
+        if len(self.box_size) != 2 or min(self.box_size) <= 0:
+            raise ConfigError("box.size must be two positive lengths [x, y] in metres")
+        if self.release_height < 0:
+            raise ConfigError("box.release_height must be >= 0")
+        if not 0.0 < self.release_fraction <= 0.35:
+            raise ConfigError("box.release_fraction must be in (0, 0.35] (random placement jams above)")
+        if self.check_interval < 1 or self.max_time <= 0:
+            raise ConfigError("stop.check_interval must be >= 1 and stop.max_time > 0")
+        if not self.classes:
+            raise ConfigError("at least one [[class]] is needed")
+
+    def with_overrides(self, **kw) -> "PackConfig":
+        """A copy with CLI overrides: ``n_particles``, ``seed``, ``diameter``
+        (all classes get that fixed size), ``friction``."""
+        kw = {k: v for k, v in kw.items() if v is not None}
+        cfg = self
+        if "diameter" in kw:
+            d = float(kw.pop("diameter"))
+            if not d > 0:
+                raise ConfigError("--diameter must be positive")
+            cfg = replace(cfg, classes=tuple(replace(c, size=Distribution("fixed", value=d))
+                                              for c in cfg.classes))
+        if "friction" in kw:
+            mu = float(kw.pop("friction"))
+            cfg = replace(cfg, material=replace(cfg.material, friction=mu))
+        return replace(cfg, **kw)
+
+    def to_dict(self) -> dict:
+        m = self.material
+        mat = dict(density=m.density, stiffness_ratio=m.stiffness_ratio, friction=m.friction,
+                   rolling_friction=m.rolling_friction, restitution=m.restitution)
+        if m.kn is not None:
+            mat["kn"] = m.kn
+        if m.youngs_modulus is not None:
+            mat["youngs_modulus"] = m.youngs_modulus
+        return dict(
+            seed=self.seed, n_particles=self.n_particles,
+            box=dict(size=list(self.box_size), periodic=self.periodic,
+                     release_height=self.release_height, release_fraction=self.release_fraction),
+            material=mat,
+            fluid=(dict(enabled=True, density=self.fluid.density, viscosity=self.fluid.viscosity)
+                   if self.fluid else dict(enabled=False)),
+            integration=dict(safety=self.safety, density_scaling=self.density_scaling,
+                             local_damping=self.local_damping, gravity=self.gravity, skin=self.skin),
+            stop=dict(unbalanced_ratio=self.unbalanced_ratio, kinetic_ratio=self.kinetic_ratio,
+                      check_interval=self.check_interval, max_time=self.max_time,
+                      checkpoint_interval=self.checkpoint_interval),
+            **{"class": [c.to_dict() for c in self.classes]})
+
+
+_SECTIONS = {
+    "box": {"size", "periodic", "release_height", "release_fraction"},
+    "material": {"density", "kn", "youngs_modulus", "stiffness_ratio", "friction",
+                 "rolling_friction", "restitution"},
+    "fluid": {"enabled", "density", "viscosity"},
+    "integration": {"safety", "density_scaling", "local_damping", "gravity", "skin"},
+    "stop": {"unbalanced_ratio", "kinetic_ratio", "check_interval", "max_time",
+             "checkpoint_interval"},
+}
+_CLASS_KEYS = {"name", "fraction", "shape", "size", "elongation", "flatness", "n_pebbles", "template"}
+
+
+def parse_config(data: dict, base_dir=None) -> PackConfig:
+    """A :class:`PackConfig` from a parsed TOML table (unknown keys are errors)."""
+    top = set(data) - set(_SECTIONS) - {"seed", "n_particles", "class"}
+    if top:
+        raise ConfigError(f"unknown top-level keys {sorted(top)}")
+    kw = {}
+    for k in ("seed", "n_particles"):
+        if k in data:
+            kw[k] = int(data[k])
+    for sec, keys in _SECTIONS.items():
+        s = data.get(sec, {})
+        if not isinstance(s, dict):
+            raise ConfigError(f"[{sec}] must be a table")
+        bad = set(s) - keys
+        if bad:
+            raise ConfigError(f"unknown keys in [{sec}]: {sorted(bad)}; allowed: {sorted(keys)}")
+    b = data.get("box", {})
+    if "size" in b:
+        kw["box_size"] = tuple(float(x) for x in b["size"])
+    for k in ("periodic",):
+        if k in b:
+            kw[k] = bool(b[k])
+    for k in ("release_height", "release_fraction"):
+        if k in b:
+            kw[k] = float(b[k])
+    m = data.get("material", {})
+    if m:
+        mk = {k: float(v) for k, v in m.items()}
+        if "kn" not in mk and "youngs_modulus" not in mk:
+            mk["kn"] = 0.03
+        try:
+            kw["material"] = Material(**mk)
+        except ValueError as e:
+            raise ConfigError(f"[material]: {e}") from None
+    f = data.get("fluid", None)
+    if f is not None:
+        if f.get("enabled", True):
+            kw["fluid"] = Fluid(float(f.get("density", 1000.0)), float(f.get("viscosity", 1e-3)))
+        else:
+            kw["fluid"] = None
+    for k, v in data.get("integration", {}).items():
+        kw[k] = float(v)
+    for k, v in data.get("stop", {}).items():
+        kw[k] = int(v) if k == "check_interval" else float(v)
+    if "class" in data:
+        classes = []
+        for i, c in enumerate(data["class"]):
+            bad = set(c) - _CLASS_KEYS
+            if bad:
+                raise ConfigError(f"unknown keys in [[class]] {i}: {sorted(bad)}")
+            name = str(c.get("name", f"class{i}"))
+            try:
+                gc = GrainClass(
+                    name=name, fraction=float(c.get("fraction", 1.0)),
+                    size=Distribution.parse(c.get("size", 9e-6), f"class {name} size"),
+                    shape=str(c.get("shape", "sphere")),
+                    elongation=Distribution.parse(c.get("elongation", 1.0), f"class {name} elongation"),
+                    flatness=Distribution.parse(c.get("flatness", 1.0), f"class {name} flatness"),
+                    n_pebbles=int(c.get("n_pebbles", 20)), template=c.get("template"))
+            except ValueError as e:
+                raise ConfigError(str(e)) from None
+            classes.append(gc)
+        kw["classes"] = tuple(classes)
+    if base_dir is not None:
+        kw["base_dir"] = str(base_dir)
+    try:
+        return PackConfig(**kw)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(str(e)) from None
+
+
+def load_config(path=None) -> PackConfig:
+    """Read a TOML file (``None``: the defaults, the paper's homogeneous case)."""
+    if path is None:
+        return PackConfig()
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file not found: {p}")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: invalid TOML: {e}") from None
+    return parse_config(data, base_dir=p.parent)

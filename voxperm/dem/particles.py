@@ -1,0 +1,241 @@
+"""Particle assemblies: bodies (spheres and clumps), their pebbles and materials.
+
+An :class:`Assembly` is plain arrays, one row per body, plus the pebbles of all
+bodies in compressed rows (``pebble_start[b]:pebble_start[b + 1]``).  It is what
+the packing file stores and what rasterisation reads; the DEM engine adds its
+own working arrays around it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .shapes import Shape
+
+__all__ = ["Material", "Assembly", "random_quaternions", "quat_to_matrix"]
+
+
+@dataclass(frozen=True)
+class Material:
+    """Grain material and contact parameters.
+
+    Attributes
+    ----------
+    density : grain density (kg/m^3); quartz 2650.
+    kn : normal contact stiffness per particle (N/m).  Contact stiffness is the
+        series value of the two particles' (a rigid wall adds none).  If None,
+        it comes from ``youngs_modulus`` as ``kn = pi * E * r`` with ``r`` the
+        volume-equivalent radius (PFC's deformability convention: two equal
+        spheres give ``pi E r / 2``).
+    youngs_modulus : E (Pa), used when ``kn`` is None.
+    stiffness_ratio : ks / kn.
+    friction : Coulomb sliding friction coefficient.
+    rolling_friction : rolling resistance coefficient (0 = off).
+    restitution : normal coefficient of restitution of the dashpot, 0..1.
+    """
+
+    density: float = 2650.0
+    kn: float | None = None
+    youngs_modulus: float | None = None
+    stiffness_ratio: float = 1.0
+    friction: float = 0.5
+    rolling_friction: float = 0.0
+    restitution: float = 0.5
+
+    def __post_init__(self):
+        if not self.density > 0:
+            raise ValueError(f"material density must be positive, got {self.density}")
+        if self.kn is None and self.youngs_modulus is None:
+            raise ValueError("material needs kn (N/m) or youngs_modulus (Pa)")
+        if self.kn is not None and not self.kn > 0:
+            raise ValueError(f"kn must be positive, got {self.kn}")
+        if self.youngs_modulus is not None and not self.youngs_modulus > 0:
+            raise ValueError(f"youngs_modulus must be positive, got {self.youngs_modulus}")
+        if not 0.0 <= self.restitution <= 1.0:
+            raise ValueError(f"restitution must be in [0, 1], got {self.restitution}")
+        if self.friction < 0 or self.rolling_friction < 0 or self.stiffness_ratio < 0:
+            raise ValueError("friction, rolling_friction and stiffness_ratio must be >= 0")
+
+    def normal_stiffness(self, radius):
+        r = np.asarray(radius, float)
+        if self.kn is not None:
+            return np.full(r.shape, float(self.kn))
+        return np.pi * float(self.youngs_modulus) * r
+
+
+def quat_to_matrix(q):
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) = (w, x, y, z)."""
+    q = np.asarray(q, float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    R = np.empty(q.shape[:-1] + (3, 3))
+    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    R[..., 0, 1] = 2 * (x * y - w * z)
+    R[..., 0, 2] = 2 * (x * z + w * y)
+    R[..., 1, 0] = 2 * (x * y + w * z)
+    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    R[..., 1, 2] = 2 * (y * z - w * x)
+    R[..., 2, 0] = 2 * (x * z - w * y)
+    R[..., 2, 1] = 2 * (y * z + w * x)
+    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def random_quaternions(n, rng):
+    """Uniformly distributed random orientations (Shoemake 1992)."""
+    u1, u2, u3 = rng.random((3, n))
+    a = np.sqrt(1 - u1)
+    b = np.sqrt(u1)
+    q = np.column_stack([a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2),
+                         b * np.sin(2 * np.pi * u3), b * np.cos(2 * np.pi * u3)])
+    q[q[:, 0] < 0] *= -1
+    return q
+
+
+@dataclass
+class Assembly:
+    """Bodies and pebbles (SI units; axes 0, 1, 2 = x, y, z; z up).
+
+    Per body (N rows): ``position`` (centre of mass), ``quaternion`` (w, x, y, z;
+    body to space), ``velocity``, ``angular_velocity`` (space frame), ``mass``
+    (true), ``volume``, ``inertia`` (principal moments, true mass),
+    ``semi_axes`` (a >= b >= c), ``shape_class`` (index into ``class_names``),
+    ``is_sphere``, material columns ``kn``, ``ks``, ``friction``,
+    ``rolling_friction``, ``restitution``, and ``fixed`` / ``fixed_rotation``
+    flags.  Pebbles (M rows): ``pebble_offset`` (body frame) and
+    ``pebble_radius``; body ``b`` owns ``pebble_start[b]:pebble_start[b+1]``.
+    """
+
+    position: np.ndarray
+    quaternion: np.ndarray
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+    mass: np.ndarray
+    volume: np.ndarray
+    inertia: np.ndarray
+    semi_axes: np.ndarray
+    shape_class: np.ndarray
+    is_sphere: np.ndarray
+    kn: np.ndarray
+    ks: np.ndarray
+    friction: np.ndarray
+    rolling_friction: np.ndarray
+    restitution: np.ndarray
+    pebble_start: np.ndarray
+    pebble_offset: np.ndarray
+    pebble_radius: np.ndarray
+    fixed: np.ndarray = None
+    fixed_rotation: np.ndarray = None
+    class_names: list = field(default_factory=lambda: ["sphere"])
+
+    def __post_init__(self):
+        n = len(self.mass)
+        if self.fixed is None:
+            self.fixed = np.zeros(n, bool)
+        if self.fixed_rotation is None:
+            self.fixed_rotation = np.zeros(n, bool)
+
+    # -- construction -----------------------------------------------------------------
+    @classmethod
+    def from_shapes(cls, shapes, positions, quaternions=None, material=None, shape_class=None,
+                    class_names=None, materials=None):
+        """Bodies from a list of :class:`~voxperm.dem.shapes.Shape` (one per body).
+
+        ``material`` applies to all bodies, or ``materials`` gives one per body.
+        """
+        shapes = list(shapes)
+        n = len(shapes)
+        pos = np.asarray(positions, float).reshape(n, 3)
+        if quaternions is None:
+            quat = np.tile([1.0, 0, 0, 0], (n, 1))
+        else:
+            quat = np.asarray(quaternions, float).reshape(n, 4)
+            quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+        if materials is None:
+            if material is None:
+                raise ValueError("give a material")
+            materials = [material] * n
+        counts = np.array([s.n_pebbles for s in shapes], np.int64)
+        start = np.zeros(n + 1, np.int64)
+        np.cumsum(counts, out=start[1:])
+        offs = np.concatenate([s.offsets for s in shapes]) if n else np.zeros((0, 3))
+        rad = np.concatenate([s.radii for s in shapes]) if n else np.zeros(0)
+        rho = np.array([m.density for m in materials])
+        vol = np.array([s.volume for s in shapes])
+        req = np.array([s.equivalent_diameter / 2 for s in shapes])
+        kn = np.array([m.normal_stiffness(r) for m, r in zip(materials, req)], float).reshape(n)
+        ks = kn * np.array([m.stiffness_ratio for m in materials])
+        if shape_class is None:
+            shape_class = np.zeros(n, np.int64)
+        return cls(
+            position=pos, quaternion=quat, velocity=np.zeros((n, 3)),
+            angular_velocity=np.zeros((n, 3)), mass=rho * vol, volume=vol,
+            inertia=rho[:, None] * np.array([s.inertia for s in shapes]).reshape(n, 3),
+            semi_axes=np.array([s.semi_axes for s in shapes], float).reshape(n, 3),
+            shape_class=np.asarray(shape_class, np.int64),
+            is_sphere=np.array([s.is_sphere for s in shapes], bool),
+            kn=kn, ks=ks, friction=np.array([m.friction for m in materials], float),
+            rolling_friction=np.array([m.rolling_friction for m in materials], float),
+            restitution=np.array([m.restitution for m in materials], float),
+            pebble_start=start, pebble_offset=offs, pebble_radius=rad,
+            class_names=list(class_names) if class_names is not None else ["sphere"])
+
+    @classmethod
+    def spheres(cls, centers, radii, material):
+        """Assembly of spheres (``radii`` scalar or per sphere)."""
+        from .shapes import sphere
+        c = np.asarray(centers, float).reshape(-1, 3)
+        r = np.broadcast_to(np.asarray(radii, float), (len(c),))
+        return cls.from_shapes([sphere(x) for x in r], c, material=material)
+
+    # -- views ------------------------------------------------------------------------
+    @property
+    def n_bodies(self) -> int:
+        return len(self.mass)
+
+    @property
+    def n_pebbles(self) -> int:
+        return len(self.pebble_radius)
+
+    @property
+    def pebble_body(self) -> np.ndarray:
+        return np.repeat(np.arange(self.n_bodies), np.diff(self.pebble_start))
+
+    def pebble_positions(self) -> np.ndarray:
+        """World positions of all pebbles (M, 3)."""
+        R = quat_to_matrix(self.quaternion)
+        b = self.pebble_body
+        return self.position[b] + np.einsum("mij,mj->mi", R[b], self.pebble_offset)
+
+    def spheres_xyzr(self) -> np.ndarray:
+        """All spheres and pebbles as rows x, y, z, r (for CSV and rasterisation)."""
+        return np.column_stack([self.pebble_positions(), self.pebble_radius])
+
+    def axes_world(self) -> np.ndarray:
+        """Body axes in the space frame (N, 3, 3): column k is body axis k
+        (0 = long axis a, 2 = short axis c)."""
+        return quat_to_matrix(self.quaternion)
+
+    def bounding_radius(self) -> np.ndarray:
+        out = np.empty(self.n_bodies)
+        for b in range(self.n_bodies):
+            s, e = self.pebble_start[b], self.pebble_start[b + 1]
+            out[b] = np.max(np.linalg.norm(self.pebble_offset[s:e], axis=1) + self.pebble_radius[s:e])
+        return out
+
+    def subset(self, keep) -> "Assembly":
+        """A new assembly with the bodies selected by a boolean mask or indices."""
+        idx = np.arange(self.n_bodies)[keep]
+        counts = np.diff(self.pebble_start)[idx]
+        start = np.zeros(len(idx) + 1, np.int64)
+        np.cumsum(counts, out=start[1:])
+        pidx = np.concatenate([np.arange(self.pebble_start[b], self.pebble_start[b + 1]) for b in idx]) \
+            if len(idx) else np.zeros(0, np.int64)
+        kw = {}
+        for name in ("position", "quaternion", "velocity", "angular_velocity", "mass", "volume",
+                     "inertia", "semi_axes", "shape_class", "is_sphere", "kn", "ks", "friction",
+                     "rolling_friction", "restitution", "fixed", "fixed_rotation"):
+            kw[name] = np.asarray(getattr(self, name))[idx].copy()
+        return Assembly(pebble_start=start, pebble_offset=self.pebble_offset[pidx].copy(),
+                        pebble_radius=self.pebble_radius[pidx].copy(),
+                        class_names=list(self.class_names), **kw)

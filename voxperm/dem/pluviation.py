@@ -1,0 +1,282 @@
+"""Pluviation: grains released above a box settle through water onto its floor.
+
+Steps (see :func:`pluviate`):
+
+1. Grains are drawn from the configured classes (:mod:`voxperm.dem.sampling`)
+   and placed without overlap (random sequential addition of their bounding
+   spheres, random orientations) in a release zone starting ``release_height``
+   above the floor, as tall as needed for the bounding spheres to fill
+   ``release_fraction`` of it.
+2. They fall under gravity, buoyancy and drag, collide and rotate.
+3. Every ``check_interval`` steps the state is logged; the run stops when the
+   unbalanced-force ratio (mean net force on a grain, drag excluded, over the
+   mean contact force) and the kinetic energy (relative to all grains moving
+   at their terminal speed, or at sqrt(g d) when dry) are both below their
+   thresholds, or when ``max_time`` is reached (then ``settled`` is False).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import PackConfig
+from .measure import measure_bed, terminal_velocity
+from .particles import Assembly, random_quaternions
+from .sampling import sample_grains
+from .simulation import Settings, Simulation, Walls
+
+__all__ = ["release_assembly", "make_simulation", "pluviate", "PluviationResult", "pack_stats"]
+
+
+def _rsa(radii, lo, hi, periodic, rng, max_tries=2000):
+    """Random sequential addition of spheres in the box [lo, hi] (the z extent
+    grows when a sphere cannot be placed).  Returns centres and the final top."""
+    n = len(radii)
+    order = np.argsort(-radii, kind="stable")
+    rmax = radii.max()
+    cell = 2.0 * rmax
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float).copy()
+    L = hi - lo
+    grid: dict = {}
+    pos = np.zeros((n, 3))
+    ncx = max(1, int(L[0] / cell))
+    ncy = max(1, int(L[1] / cell))
+
+    def key(p):
+        return (int((p[0] - lo[0]) / L[0] * ncx) % ncx if periodic else int((p[0] - lo[0]) / cell),
+                int((p[1] - lo[1]) / L[1] * ncy) % ncy if periodic else int((p[1] - lo[1]) / cell),
+                int((p[2] - lo[2]) / cell))
+
+    for i in order:
+        r = radii[i]
+        for tries in range(max_tries):
+            top = hi[2]
+            p = np.empty(3)
+            for a in range(2):
+                if periodic:
+                    p[a] = lo[a] + rng.random() * L[a]
+                else:
+                    p[a] = lo[a] + r + rng.random() * max(L[a] - 2 * r, 0.0)
+            p[2] = lo[2] + r + rng.random() * max(top - lo[2] - 2 * r, 0.0)
+            k = key(p)
+            ok = True
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for dz in (-1, 0, 1):
+                        kk = ((k[0] + dx) % ncx, (k[1] + dy) % ncy, k[2] + dz) if periodic else \
+                            (k[0] + dx, k[1] + dy, k[2] + dz)
+                        for j in grid.get(kk, ()):
+                            d = pos[j] - p
+                            if periodic:
+                                d[:2] -= L[:2] * np.rint(d[:2] / L[:2])
+                            if d @ d < (r + radii[j]) ** 2:
+                                ok = False
+                                break
+                        if not ok:
+                            break
+                    if not ok:
+                        break
+                if not ok:
+                    break
+            if ok:
+                pos[i] = p
+                grid.setdefault(k, []).append(i)
+                break
+            if tries % 200 == 199:
+                hi[2] += 0.05 * (hi[2] - lo[2]) + r      # crowded: grow the zone
+        else:  # pragma: no cover - the zone grows, so this is not reached
+            raise RuntimeError("could not place the grains in the release zone")
+    return pos, hi[2]
+
+
+def release_assembly(cfg: PackConfig, rng=None):
+    """Grains of the configuration placed in the release zone.
+
+    Returns ``(assembly, zone_top)``.
+    """
+    rng = np.random.default_rng(cfg.seed) if rng is None else rng
+    cls_idx, shapes = sample_grains(cfg.classes, cfg.n_particles, rng, base_dir=cfg.base_dir)
+    rb = np.array([s.bounding_radius for s in shapes])
+    lx, ly = cfg.box_size
+    if not cfg.periodic and 2 * rb.max() > min(lx, ly):
+        raise ValueError(f"the largest grain ({2 * rb.max():.3g} m across) does not fit the box "
+                         f"({lx:.3g} x {ly:.3g} m)")
+    height = np.sum(4.0 / 3.0 * np.pi * rb ** 3) / (cfg.release_fraction * lx * ly)
+    height = max(height, 2.0 * rb.max())
+    z0 = cfg.release_height
+    pos, top = _rsa(rb, [0.0, 0.0, z0], [lx, ly, z0 + height], cfg.periodic, rng)
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (cfg.n_particles, 1))
+    ns = np.array([not s.is_sphere for s in shapes])
+    if ns.any():
+        quat[ns] = random_quaternions(int(ns.sum()), rng)
+    asm = Assembly.from_shapes(shapes, pos, quat, material=cfg.material, shape_class=cls_idx,
+                               class_names=[c.name for c in cfg.classes])
+    return asm, float(top)
+
+
+def make_simulation(cfg: PackConfig, asm: Assembly, zone_top: float) -> Simulation:
+    """The simulation of a pluviation: floor at z = 0, lateral walls (or
+    periodic x, y), open top."""
+    lx, ly = cfg.box_size
+    per = (cfg.periodic, cfg.periodic, False)
+    lo = np.zeros(3)
+    hi = np.array([lx, ly, zone_top])
+    walls = Walls.box(lo, hi, periodic=per, top=False)
+    settings = Settings(gravity=(0.0, 0.0, -cfg.gravity), fluid=cfg.fluid,
+                        local_damping=cfg.local_damping, density_scaling=cfg.density_scaling,
+                        safety=cfg.safety, skin=cfg.skin)
+    return Simulation(asm, walls, lo=lo, hi=hi, periodic=per, settings=settings)
+
+
+def _reference_ke(sim: Simulation, cfg: PackConfig) -> float:
+    d = sim.drag_d
+    g = cfg.gravity
+    if cfg.fluid is not None:
+        v = terminal_velocity(sim.weight * g, d, cfg.fluid.density, cfg.fluid.viscosity)
+    else:
+        v = np.sqrt(g * d)
+    return float(np.sum(0.5 * sim.mass * v * v))
+
+
+@dataclass
+class PluviationResult:
+    """Outcome of :func:`pluviate`: the settled assembly, the simulation, the
+    per-interval log and summary statistics."""
+
+    assembly: Assembly
+    simulation: Simulation
+    settled: bool
+    log: list = field(default_factory=list)
+    stats: dict = field(default_factory=dict)
+
+
+def _log_line(sim, ke_ref, wall_s):
+    e = sim.energy()
+    pc = sim.pair_contacts()
+    return dict(step=int(sim.step), time=float(sim.t), dt=float(sim.dt), wall_seconds=float(wall_s),
+                kinetic=e["kinetic"], elastic=e["elastic"], potential=e["potential"],
+                kinetic_ratio=e["kinetic"] / ke_ref if ke_ref > 0 else 0.0,
+                contacts=int(len(pc["i"]) + len(sim.wall_contacts()["pebble"])),
+                unbalanced_ratio=float(sim.unbalanced_force_ratio()),
+                coordination_number=float(sim.coordination_number()),
+                max_overlap_ratio=float((pc["overlap"] / np.minimum(sim.prad[pc["i"]], sim.prad[pc["j"]])).max())
+                if len(pc["i"]) else 0.0)
+
+
+def pack_stats(sim: Simulation, cfg: PackConfig | None = None, seconds=None, steps=None) -> dict:
+    """Summary of a packing state: counts, porosity of the bed interior,
+    coordination, and the run's cost."""
+    asm = sim.assembly
+    xyzr = asm.spheres_xyzr()
+    lo, hi = sim.lo.copy(), sim.hi.copy()
+    lo[2] = 0.0 if cfg is not None else lo[2]
+    stats = dict(n_particles=int(sim.n_bodies), n_pebbles=int(len(sim.prad)))
+    names = list(sim.class_names)
+    counts = np.bincount(asm.shape_class, minlength=len(names))
+    stats["class_counts"] = {n: int(c) for n, c in zip(names, counts)}
+    try:
+        bm = measure_bed(xyzr, lo, hi, tuple(sim.periodic))
+        stats.update(porosity=bm.porosity, bed_surface_m=bm.surface, porosity_margin_m=bm.margin)
+    except ValueError as e:
+        stats.update(porosity=None, porosity_note=str(e))
+    stats["coordination_number"] = float(sim.coordination_number())
+    stats["coordination_number_no_rattlers"] = float(sim.coordination_number(exclude_rattlers=True))
+    stats["unbalanced_ratio"] = float(sim.unbalanced_force_ratio())
+    pc = sim.pair_contacts()
+    stats["max_overlap_ratio"] = float((pc["overlap"] / np.minimum(sim.prad[pc["i"]], sim.prad[pc["j"]])).max()) \
+        if len(pc["i"]) else 0.0
+    # grains that left the box through a wall
+    inside = np.ones(sim.n_bodies, bool)
+    for a in range(2):
+        if not sim.periodic[a]:
+            inside &= (sim.pos[:, a] >= lo[a]) & (sim.pos[:, a] <= hi[a])
+    inside &= sim.pos[:, 2] >= lo[2]
+    stats["lost_particles"] = int((~inside).sum())
+    if steps is not None:
+        stats["steps"] = int(steps)
+    if seconds is not None:
+        stats["seconds"] = float(seconds)
+        if steps:
+            stats["particle_steps_per_second"] = float(sim.n_bodies * steps / max(seconds, 1e-12))
+    stats["simulated_time_s"] = float(sim.t)
+    stats["dt_s"] = float(sim.dt)
+    if cfg is not None and cfg.fluid is not None:
+        d = sim.drag_d
+        v = terminal_velocity(sim.weight * cfg.gravity, d, cfg.fluid.density, cfg.fluid.viscosity)
+        tau = sim.mass / (3 * np.pi * cfg.fluid.viscosity * d)
+        stats["stokes_number"] = float(np.max(tau * v / d))
+        stats["terminal_velocity_m_s"] = float(np.mean(v))
+    return stats
+
+
+def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bool = False,
+             on_checkpoint=None) -> PluviationResult:
+    """Run a pluviation to rest.
+
+    Parameters
+    ----------
+    cfg : :class:`~voxperm.dem.config.PackConfig`.
+    progress : show a tqdm bar.
+    checkpoint : path of the checkpoint file (HDF5), written every
+        ``cfg.checkpoint_interval`` wall seconds at a check boundary; None = off.
+    resume : continue from ``checkpoint`` if it exists (bit-for-bit the same as
+        an uninterrupted run).
+    on_checkpoint : optional callback ``f(sim, log)`` after each checkpoint.
+    """
+    from ..io.packing import read_checkpoint, write_checkpoint
+
+    log: list = []
+    sim = None
+    wall0 = 0.0
+    steps0 = 0
+    if resume and checkpoint is not None:
+        ck = read_checkpoint(checkpoint, cfg)
+        if ck is not None:
+            asm, zone_top, state, log, wall0 = ck
+            sim = make_simulation(cfg, asm, zone_top)
+            sim.set_state(state)
+            steps0 = sim.step
+    if sim is None:
+        asm, zone_top = release_assembly(cfg)
+        sim = make_simulation(cfg, asm, zone_top)
+    ke_ref = _reference_ke(sim, cfg)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=float(cfg.max_time), unit="s(sim)", desc="pluviation",
+                   bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated [{elapsed}{postfix}]")
+        bar.update(sim.t)
+    t_start = time.perf_counter()
+    last_ck = t_start
+    settled = False
+    try:
+        while sim.t < cfg.max_time:
+            t0 = sim.t
+            sim.run(cfg.check_interval)
+            line = _log_line(sim, ke_ref, wall0 + time.perf_counter() - t_start)
+            log.append(line)
+            if bar is not None:
+                bar.update(min(sim.t, cfg.max_time) - min(t0, cfg.max_time))
+                bar.set_postfix(ub=f"{line['unbalanced_ratio']:.2g}", ke=f"{line['kinetic_ratio']:.2g}",
+                                Z=f"{line['coordination_number']:.2f}")
+            if line["unbalanced_ratio"] < cfg.unbalanced_ratio and line["kinetic_ratio"] < cfg.kinetic_ratio:
+                settled = True
+                break
+            now = time.perf_counter()
+            if checkpoint is not None and now - last_ck >= cfg.checkpoint_interval:
+                write_checkpoint(checkpoint, cfg, sim, log, wall0 + now - t_start)
+                last_ck = now
+                if on_checkpoint is not None:
+                    on_checkpoint(sim, log)
+    finally:
+        if bar is not None:
+            bar.close()
+    seconds = wall0 + time.perf_counter() - t_start
+    stats = pack_stats(sim, cfg, seconds=seconds, steps=sim.step)
+    stats["settled"] = settled
+    stats["seed"] = cfg.seed
+    del steps0
+    return PluviationResult(sim.assembly, sim, settled, log, stats)

@@ -1,0 +1,433 @@
+"""The DEM simulation object: walls, fluid, settings and the time loop.
+
+Example
+-------
+>>> from voxperm.dem import Assembly, Material, Simulation, Walls, Settings
+>>> asm = Assembly.spheres([[0, 0, 1e-5]], 4.5e-6, Material(kn=1e-2))
+>>> sim = Simulation(asm, Walls.box([-2e-5] * 3, [2e-5] * 3), settings=Settings())
+>>> sim.run(1000)                                      # doctest: +SKIP
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from . import _stepper
+from ._contact import damping_ratio, pair_constants
+from ._forces import HIST
+from .particles import Assembly, quat_to_matrix
+from .timestep import critical_time_step
+
+__all__ = ["Fluid", "Walls", "Settings", "Simulation", "BlowUpError"]
+
+
+class BlowUpError(RuntimeError):
+    """The integration became unstable (overlap, non-finite values, energy)."""
+
+
+@dataclass(frozen=True)
+class Fluid:
+    """Newtonian fluid the grains settle through (water by default)."""
+
+    density: float = 1000.0
+    viscosity: float = 1.0e-3
+
+    def __post_init__(self):
+        if not self.density >= 0 or not self.viscosity > 0:
+            raise ValueError("fluid density must be >= 0 and viscosity > 0")
+
+
+@dataclass
+class Walls:
+    """Planar walls: a point, an inward unit normal, a velocity each.
+
+    ``kn`` <= 0 means rigid (the contact takes the particle's stiffness alone);
+    ``friction`` < 0 means the particle's friction.
+    """
+
+    point: np.ndarray
+    normal: np.ndarray
+    velocity: np.ndarray = None
+    kn: np.ndarray = None
+    friction: np.ndarray = None
+    names: list = field(default_factory=list)
+
+    def __post_init__(self):
+        self.point = np.asarray(self.point, float).reshape(-1, 3).copy()
+        n = np.asarray(self.normal, float).reshape(-1, 3)
+        self.normal = n / np.linalg.norm(n, axis=1, keepdims=True)
+        w = len(self.point)
+        self.velocity = np.zeros((w, 3)) if self.velocity is None else \
+            np.asarray(self.velocity, float).reshape(w, 3).copy()
+        self.kn = np.zeros(w) if self.kn is None else np.asarray(self.kn, float).reshape(w).copy()
+        self.friction = -np.ones(w) if self.friction is None else \
+            np.asarray(self.friction, float).reshape(w).copy()
+        if not self.names:
+            self.names = [f"wall{i}" for i in range(w)]
+
+    def __len__(self):
+        return len(self.point)
+
+    def index(self, name) -> int:
+        return self.names.index(name)
+
+    @classmethod
+    def none(cls):
+        return cls(np.zeros((0, 3)), np.zeros((0, 3)))
+
+    @classmethod
+    def box(cls, lo, hi, periodic=(False, False, False), top=True):
+        """Walls on the faces of the box [lo, hi] except along periodic axes;
+        ``top=False`` leaves the upper z face open (a free surface)."""
+        lo = np.asarray(lo, float)
+        hi = np.asarray(hi, float)
+        pts, nrm, names = [], [], []
+        for a, ax in enumerate("xyz"):
+            if periodic[a]:
+                continue
+            e = np.zeros(3)
+            e[a] = 1.0
+            pts.append(lo.copy())
+            nrm.append(e)
+            names.append(f"{ax}-")
+            if a == 2 and not top:
+                continue
+            pts.append(hi.copy())
+            nrm.append(-e)
+            names.append(f"{ax}+")
+        if not pts:
+            return cls.none()
+        return cls(np.array(pts), np.array(nrm), names=names)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Integration settings.
+
+    Attributes
+    ----------
+    gravity : (3,) m/s^2, default (0, 0, -9.81).
+    fluid : :class:`Fluid` or None (dry).  Adds buoyancy and drag.
+    local_damping : PFC-style non-viscous damping coefficient (0 = off).
+    density_scaling : multiplies inertial mass and moments (not weight,
+        buoyancy or drag) - an explicit quasi-static speed-up: the time step
+        grows by its square root, terminal velocities are unchanged, the drag
+        relaxation time and the grains' Stokes number grow by it.
+    dt : fixed time step (s); None = automatic ``safety * sqrt(m/k)``, re-checked
+        at every neighbour-list rebuild (see :mod:`voxperm.dem.timestep`).
+    safety : safety factor of the automatic step.
+    skin : Verlet skin as a fraction of the smallest pebble diameter.
+    max_overlap : blow-up bound on overlap / smaller pebble radius.
+    ke_limit : blow-up bound on total kinetic energy (J); None = off.
+    """
+
+    gravity: tuple = (0.0, 0.0, -9.81)
+    fluid: Fluid | None = None
+    local_damping: float = 0.0
+    density_scaling: float = 1.0
+    dt: float | None = None
+    safety: float = 0.5
+    skin: float = 0.2
+    max_overlap: float = 0.3
+    ke_limit: float | None = None
+
+    def __post_init__(self):
+        if not self.density_scaling >= 1.0:
+            raise ValueError("density_scaling must be >= 1")
+        if not 0.0 < self.safety <= 1.5:
+            raise ValueError("safety must be in (0, 1.5]")
+        if not 0.0 <= self.local_damping < 1.0:
+            raise ValueError("local_damping must be in [0, 1)")
+        if self.dt is not None and not self.dt > 0:
+            raise ValueError("dt must be positive")
+        if not self.skin > 0:
+            raise ValueError("skin must be positive")
+
+    def to_dict(self):
+        d = asdict(self)
+        d["gravity"] = list(self.gravity)
+        return d
+
+
+class Simulation:
+    """Time integration of an :class:`~voxperm.dem.particles.Assembly`.
+
+    Parameters
+    ----------
+    assembly : the bodies (copied; read back with :attr:`assembly`).
+    walls : :class:`Walls` (default none).
+    lo, hi : box corners; needed on periodic axes (the period), optional
+        otherwise.
+    periodic : three booleans.
+    settings : :class:`Settings`.
+    """
+
+    def __init__(self, assembly: Assembly, walls: Walls | None = None, lo=None, hi=None,
+                 periodic=(False, False, False), settings: Settings | None = None):
+        self.settings = settings or Settings()
+        self.walls = walls if walls is not None else Walls.none()
+        self.periodic = np.array(periodic, bool).reshape(3)
+        asm = assembly
+        n = asm.n_bodies
+        if n == 0:
+            raise ValueError("the assembly has no bodies")
+        pp = asm.pebble_positions()
+        self.lo = np.asarray(lo if lo is not None else pp.min(0), float).copy()
+        self.hi = np.asarray(hi if hi is not None else pp.max(0), float).copy()
+        if self.periodic.any() and (lo is None or hi is None):
+            raise ValueError("periodic axes need the box corners lo and hi")
+        S = self.settings.density_scaling
+        self._asm = asm
+        self.class_names = list(asm.class_names)
+        fl = self.settings.fluid
+        rho_f = fl.density if fl else 0.0
+        self.pos = asm.position.astype(float).copy()
+        self.vel = asm.velocity.astype(float).copy()
+        self.quat = asm.quaternion.astype(float).copy()
+        self.mass = asm.mass * S
+        self.inertia = asm.inertia * S
+        R = quat_to_matrix(self.quat)
+        om = asm.angular_velocity.astype(float)
+        # L = R diag(I) R^T omega
+        self.angmom = np.einsum("nij,nj,nkj,nk->ni", R, self.inertia, R, om)
+        self.angmom[asm.fixed_rotation] = 0.0
+        self.force = np.zeros((n, 3))
+        self.torque = np.zeros((n, 3))
+        self.omega = np.zeros((n, 3))
+        self.weight = asm.mass - rho_f * asm.volume
+        self.drag_d = (6.0 * asm.volume / np.pi) ** (1.0 / 3.0)
+        self.bradius = asm.bounding_radius()
+        self.kn = asm.kn.astype(float).copy()
+        self.ks = asm.ks.astype(float).copy()
+        self.zeta = np.array([damping_ratio(e) for e in asm.restitution])
+        self.mu = asm.friction.astype(float).copy()
+        self.mur = asm.rolling_friction.astype(float).copy()
+        self.is_sphere = asm.is_sphere.astype(bool).copy()
+        self.fixed = asm.fixed.astype(bool).copy()
+        self.fixed_rot = (asm.fixed_rotation | asm.fixed).astype(bool).copy()
+        self.pstart = asm.pebble_start.astype(np.int64).copy()
+        self.poff = asm.pebble_offset.astype(float).copy()
+        self.prad = asm.pebble_radius.astype(float).copy()
+        self.pbody = asm.pebble_body.astype(np.int64)
+        self.ppos = pp.copy()
+        m = len(self.prad)
+        self.pf = np.zeros((m, 3))
+        self.pt = np.zeros((m, 3))
+        w = len(self.walls)
+        self.whist = np.zeros((m * w, HIST))     # row p * n_walls + w
+        self.wf = np.zeros((m, w, 3))
+        self.wov = np.zeros((m, w))
+        self.skin = float(self.settings.skin * 2.0 * self.prad.min())
+        self.cell = float(2.0 * self.prad.max() + self.skin)
+        box = self.hi - self.lo
+        for a in range(3):
+            if self.periodic[a] and box[a] < 3.0 * self.cell:
+                raise ValueError(f"periodic box along {'xyz'[a]} ({box[a]:.3g} m) must be at least "
+                                 f"3 neighbour cells ({3 * self.cell:.3g} m): enlarge the box")
+        self.t = 0.0
+        self.step = 0
+        self._build_initial_list()
+        self.dt = self.settings.dt if self.settings.dt is not None else self.critical_dt()
+
+    # -- internals --------------------------------------------------------------------
+    def _bodies(self):
+        return (self.pos, self.vel, self.angmom, self.quat, self.force, self.torque, self.omega,
+                self.mass, self.inertia, self.weight, self.drag_d, self.bradius, self.kn, self.ks,
+                self.zeta, self.mu, self.mur, self.is_sphere, self.fixed, self.fixed_rot, self.pstart)
+
+    def _pebbles(self):
+        return (self.ppos, self.prad, self.pbody, self.poff, self.pf, self.pt)
+
+    def _walls(self):
+        W = self.walls
+        return (W.point, W.normal, W.velocity, W.kn, W.friction, self.whist, self.wf, self.wov)
+
+    def _fluid(self):
+        fl = self.settings.fluid
+        return np.array([fl.density if fl else 0.0, fl.viscosity if fl else 0.0,
+                         self.settings.local_damping])
+
+    def _build_initial_list(self):
+        e = np.zeros(1, np.int64)
+        start, nbr, hist, rstart, rk = _stepper.build_list(
+            self.ppos, self.prad, self.pbody, self.lo, self.hi, self.periodic, self.skin,
+            self.cell, np.zeros(len(self.prad) + 1, np.int64), e[:0], np.zeros((0, HIST)))
+        k = len(nbr)
+        pconst = pair_constants(self.pbody, self.prad, nbr, start, self.mass, self.kn, self.ks,
+                                self.zeta, self.mu, self.mur)
+        self.nlist = (start, nbr, hist, rstart, rk, pconst, np.zeros((k, 3)), np.zeros((k, 3)),
+                      np.zeros((k, 6)), np.zeros(k), self.ppos.copy())
+        self._forces(0.0)
+
+    def _forces(self, dt):
+        """Contact and body forces at the current state (``dt = 0`` leaves the
+        tangential springs unchanged)."""
+        from ._forces import gather, pair_forces
+        from ._motion import body_sums, omega_world
+        start, nbr, hist, rstart, rk, pconst, fc, xc, tq, ov, ref = self.nlist
+        W = self.walls
+        box = self.hi - self.lo
+        omega_world(self.quat, self.angmom, self.inertia, self.is_sphere, self.fixed_rot, self.omega)
+        pair_forces(self.ppos, self.prad, self.pbody, self.pos, self.vel, self.omega,
+                    self.is_sphere, pconst,
+                    start, nbr, hist, fc, xc, tq, ov, box, self.periodic, dt)
+        gather(self.ppos, self.prad, self.pbody, self.pos, self.vel, self.omega, self.mass,
+               self.kn, self.ks, self.zeta, self.mu, self.mur, start, rstart, rk, fc, tq,
+               ov, W.point, W.normal, W.velocity, W.kn, W.friction, self.whist, self.wf, self.wov,
+               box, self.periodic, dt, self.pf, self.pt)
+        body_sums(self.pf, self.pt, self.pstart, self.weight, np.asarray(self.settings.gravity, float),
+                  self.force, self.torque)
+
+    # -- public -----------------------------------------------------------------------
+    def critical_dt(self) -> float:
+        """Automatic time step ``safety * sqrt(m/k)`` for the current contacts."""
+        return critical_time_step(self) * self.settings.safety
+
+    def run(self, steps: int):
+        """Advance ``steps`` time steps.  Raises :class:`BlowUpError` with the
+        failing step when the integration becomes unstable."""
+        steps = int(steps)
+        if steps <= 0:
+            return
+        s = self.settings
+        status, info, dt, t, step, nl = _stepper.advance(
+            steps, self.dt, self.t, self.step, self._bodies(), self._pebbles(), self.nlist,
+            self._walls(), self._fluid(), np.asarray(s.gravity, float), self.lo, self.hi,
+            self.periodic, self.skin, self.cell, s.safety, s.dt is None, s.max_overlap,
+            s.ke_limit or 0.0)
+        self.nlist = nl
+        self.dt, self.t, self.step = dt, t, step
+        if status != _stepper.OK:
+            what = {_stepper.BLOWUP_OVERLAP: f"overlap reached {info:.3g} of the smaller radius "
+                                             f"(limit {s.max_overlap})",
+                    _stepper.BLOWUP_NONFINITE: f"non-finite velocity of body {int(info)}",
+                    _stepper.BLOWUP_ENERGY: f"kinetic energy {info:.3g} J above ke_limit"}[status]
+            raise BlowUpError(f"DEM integration blew up at step {step} (t = {t:.4g} s): {what}; "
+                              f"time step {self.dt:.3g} s is too large for the contact stiffness "
+                              f"- use the automatic step or a smaller safety factor")
+
+    # -- state read-back --------------------------------------------------------------
+    @property
+    def n_bodies(self):
+        return len(self.mass)
+
+    def angular_velocity(self):
+        from ._motion import omega_world
+        om = np.zeros_like(self.angmom)
+        omega_world(self.quat, self.angmom, self.inertia, self.is_sphere, self.fixed_rot, om)
+        return om
+
+    @property
+    def assembly(self) -> Assembly:
+        """The bodies at the current state (a new :class:`Assembly`)."""
+        a = self._asm
+        kw = {k: getattr(a, k) for k in a.__dataclass_fields__}
+        kw.update(position=self.pos.copy(), quaternion=self.quat.copy(), velocity=self.vel.copy(),
+                  angular_velocity=self.angular_velocity())
+        return Assembly(**kw)
+
+    def pair_contacts(self):
+        """Touching pebble pairs: dict of arrays ``i, j`` (pebbles), ``bi, bj``
+        (bodies), ``normal`` (i to j), ``force`` (on i), ``point``, ``overlap``,
+        ``kn``."""
+        start, nbr, hist, rstart, rk, pconst, fc, xc, tq, ov, ref = self.nlist
+        rows = np.repeat(np.arange(len(self.prad)), np.diff(start))
+        on = ov > 0
+        i, j = rows[on], nbr[on]
+        d = self.ppos[j] - self.ppos[i]
+        box = self.hi - self.lo
+        for a in range(3):
+            if self.periodic[a]:
+                d[:, a] -= box[a] * np.rint(d[:, a] / box[a])
+        nrm = d / np.linalg.norm(d, axis=1, keepdims=True)
+        bi, bj = self.pbody[i], self.pbody[j]
+        kn = self.kn[bi] * self.kn[bj] / (self.kn[bi] + self.kn[bj])
+        return dict(i=i, j=j, bi=bi, bj=bj, normal=nrm, force=fc[on].copy(), point=xc[on].copy(),
+                    overlap=ov[on].copy(), kn=kn, shear=hist[on, :3].copy())
+
+    def wall_contacts(self):
+        """Touching pebble-wall contacts: ``pebble``, ``body``, ``wall``, ``force``
+        (on the pebble), ``overlap``."""
+        p, w = np.nonzero(self.wov > 0)
+        return dict(pebble=p, body=self.pbody[p], wall=w, force=-self.wf[p, w].copy(),
+                    overlap=self.wov[p, w].copy())
+
+    def wall_forces(self) -> np.ndarray:
+        """Total force exerted by the grains on each wall (W, 3)."""
+        return self.wf.sum(axis=0)
+
+    def energy(self) -> dict:
+        """Kinetic (translational, rotational), elastic and gravitational energy (J).
+
+        Inertial masses are used for the kinetic terms (they include density
+        scaling); the potential is that of the weight minus buoyancy.
+        """
+        kt = 0.5 * float(np.sum(self.mass * np.sum(self.vel ** 2, axis=1)))
+        kr = 0.5 * float(np.sum(self.angular_velocity() * self.angmom))
+        pc = self.pair_contacts()
+        ks = self.ks[pc["bi"]] * self.ks[pc["bj"]] / np.maximum(self.ks[pc["bi"]] + self.ks[pc["bj"]], 1e-300)
+        el = 0.5 * float(np.sum(pc["kn"] * pc["overlap"] ** 2 + ks * np.sum(pc["shear"] ** 2, axis=1)))
+        wc = self.wall_contacts()
+        if len(wc["pebble"]):
+            b = wc["body"]
+            kw = self.walls.kn[wc["wall"]]
+            knw = np.where(kw > 0, self.kn[b] * kw / (self.kn[b] + np.where(kw > 0, kw, 1)), self.kn[b])
+            sh = self.whist[wc["pebble"] * len(self.walls) + wc["wall"], :3]
+            el += 0.5 * float(np.sum(knw * wc["overlap"] ** 2 + self.ks[b] * np.sum(sh ** 2, axis=1)))
+        g = np.asarray(self.settings.gravity, float)
+        pot = -float(np.sum(self.weight * (self.pos @ g)))
+        return dict(translational=kt, rotational=kr, kinetic=kt + kr, elastic=el, potential=pot,
+                    total=kt + kr + el + pot)
+
+    def unbalanced_force_ratio(self) -> float:
+        """Mean net force on the free bodies (contacts, weight and buoyancy; drag
+        excluded, so a grain settling at terminal velocity is unbalanced) over
+        the mean contact force.  ``inf`` without contacts."""
+        free = ~self.fixed
+        net = float(np.mean(np.linalg.norm(self.force[free], axis=1))) if free.any() else 0.0
+        pc = self.pair_contacts()
+        wc = self.wall_contacts()
+        f = np.concatenate([np.linalg.norm(pc["force"], axis=1), np.linalg.norm(wc["force"], axis=1)])
+        if len(f) == 0 or f.mean() == 0:
+            return float("inf")
+        return net / float(f.mean())
+
+    def coordination_number(self, exclude_rattlers: bool = False) -> float:
+        """Mean number of touching bodies per body (pebble contacts of the same
+        two clumps count once; walls excluded).  ``exclude_rattlers`` drops
+        bodies with fewer than two contacts (one pass)."""
+        pc = self.pair_contacts()
+        pairs = np.unique(np.sort(np.column_stack([pc["bi"], pc["bj"]]), axis=1), axis=0)
+        n = self.n_bodies
+        deg = np.bincount(pairs.ravel(), minlength=n) if len(pairs) else np.zeros(n, int)
+        if exclude_rattlers:
+            keep = deg >= 2
+            if not keep.any():
+                return 0.0
+            ok = keep[pairs[:, 0]] & keep[pairs[:, 1]] if len(pairs) else np.zeros(0, bool)
+            return 2.0 * ok.sum() / keep.sum()
+        return 2.0 * len(pairs) / n
+
+    # -- checkpoints ------------------------------------------------------------------
+    _STATE = ("pos", "vel", "angmom", "quat", "force", "torque", "omega", "ppos", "pf", "pt",
+              "whist", "wf", "wov")
+
+    def state(self) -> dict:
+        """Everything that evolves, for bit-exact restart (arrays copied)."""
+        d = {k: getattr(self, k).copy() for k in self._STATE}
+        names = ("start", "nbr", "hist", "rstart", "rk", "pconst", "fc", "xc", "tq", "ov", "ref")
+        d.update({f"nl_{k}": v.copy() for k, v in zip(names, self.nlist)})
+        d.update(wall_point=self.walls.point.copy(), wall_velocity=self.walls.velocity.copy(),
+                 t=self.t, step=self.step, dt=self.dt)
+        return d
+
+    def set_state(self, d: dict):
+        """Restore a :meth:`state` (the same assembly, walls and settings)."""
+        for k in self._STATE:
+            getattr(self, k)[...] = d[k]
+        names = ("start", "nbr", "hist", "rstart", "rk", "pconst", "fc", "xc", "tq", "ov", "ref")
+        self.nlist = tuple(np.array(d[f"nl_{k}"]) for k in names)
+        self.walls.point[...] = d["wall_point"]
+        self.walls.velocity[...] = d["wall_velocity"]
+        self.t, self.step, self.dt = float(d["t"]), int(d["step"]), float(d["dt"])
