@@ -14,7 +14,7 @@ SMALL = """
 seed = 3
 n_particles = 60
 [box]
-size = [30e-6, 30e-6]
+size = [36e-6, 36e-6]
 periodic = true
 release_height = 2e-6
 [stop]
@@ -73,7 +73,7 @@ def test_csv_round_trip_spheres_and_clumps(tmp_path):
     assert np.allclose(np.sort(back.volume), np.sort(asm.volume), rtol=0.02)
     got = back.spheres_xyzr()
     ref = asm.spheres_xyzr()
-    key = lambda a: a[np.lexsort(a.T)]   # noqa: E731
+    key = lambda a: a[np.lexsort(np.round(a * 1e9).T)]   # noqa: E731  (sort at nm resolution)
     assert np.allclose(key(got), key(ref), rtol=1e-8, atol=1e-12)
 
 

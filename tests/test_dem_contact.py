@@ -99,7 +99,7 @@ def test_stokes_terminal_velocity(dt_over_tau):
     tau = asm.mass[0] / (3 * np.pi * fl.viscosity * d)
     dt = None if dt_over_tau is None else dt_over_tau * tau
     sim = Simulation(asm, settings=Settings(fluid=fl, dt=dt))
-    sim.run(int(20 * tau / sim.dt) + 20)
+    sim.run(int(20 * tau / sim.dt) + 100)     # > 2 refreshes of the Reynolds factor
     v_stokes = (2650.0 - 1000.0) * 9.81 * d * d / (18 * fl.viscosity)
     assert -sim.vel[0, 2] == pytest.approx(v_stokes, rel=0.02)
     w = (asm.mass[0] - fl.density * asm.volume[0]) * 9.81
@@ -125,3 +125,16 @@ def test_stiffer_contacts_smaller_step():
     d1 = Simulation(Assembly.spheres(pos, R, Material(kn=1.0))).dt
     d2 = Simulation(Assembly.spheres(pos, R, Material(kn=1000.0))).dt
     assert d1 / d2 == pytest.approx(np.sqrt(1000.0), rel=1e-9)
+
+
+def test_local_damping_reduces_the_driving_force():
+    # PFC-style local damping: F - alpha |F| sign(v).  A sphere falling in
+    # vacuum (F and v both downward) accelerates at g (1 - alpha) exactly.
+    alpha = 0.3
+    asm = Assembly.spheres([[0, 0, 0]], R, Material(kn=1.0))
+    asm.velocity[0] = [0, 0, -1e-6]
+    sim = Simulation(asm, settings=Settings(local_damping=alpha))
+    v0, t0 = sim.vel[0, 2], sim.t
+    sim.run(1000)
+    a = (sim.vel[0, 2] - v0) / (sim.t - t0)
+    assert a == pytest.approx(-9.81 * (1 - alpha), rel=1e-9)

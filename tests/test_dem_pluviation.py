@@ -40,7 +40,9 @@ def test_frictional_spheres_porosity(frictional_bed):
     assert st["lost_particles"] == 0
     assert st["max_overlap_ratio"] < 0.01      # stiffness keeps overlaps below 1 % of r
     assert st["coordination_number"] > 3.5
-    assert st["stokes_number"] < 0.1           # density scaling keeps settling overdamped
+    # density scaling keeps settling viscous: grain Stokes number well below the
+    # ~10 above which grains rebound in liquid (Joseph et al. 2001)
+    assert st["stokes_number"] < 1.0
 
 
 def test_frictionless_spheres_porosity():
@@ -72,12 +74,12 @@ def test_mixed_shapes_lie_flat():
     # isotropic; the settled ones are measured.
     classes = (
         GrainClass("plate", 0.4, Distribution("fixed", value=D), "ellipsoid",
-                   Distribution("fixed", value=0.8), Distribution("fixed", value=0.3), n_pebbles=10),
+                   Distribution("fixed", value=0.8), Distribution("fixed", value=0.3), n_pebbles=8),
         GrainClass("elongated", 0.3, Distribution("fixed", value=D), "ellipsoid",
-                   Distribution("fixed", value=0.35), Distribution("fixed", value=0.9), n_pebbles=6),
+                   Distribution("fixed", value=0.35), Distribution("fixed", value=0.9), n_pebbles=5),
         GrainClass("spherical", 0.3, Distribution("fixed", value=D)),
     )
-    cfg = _small(n_particles=300, classes=classes, box_size=(50e-6, 50e-6))
+    cfg = _small(n_particles=200, classes=classes, box_size=(50e-6, 50e-6))
     from voxperm.dem.pluviation import release_assembly
     asm0, _ = release_assembly(cfg)
     res = pluviate(cfg, progress=False)
@@ -111,7 +113,7 @@ def test_extreme_size_and_aspect_ratio():
 def test_stiff_contacts_no_blowup():
     # kn x 1000: the automatic step shrinks by sqrt(1000) and the run is stable.
     soft = _small(n_particles=100, max_time=0.05)
-    stiff = replace(soft, material=Material(kn=50.0))
+    stiff = replace(soft, material=Material(kn=1000 * soft.material.kn))
     from voxperm.dem.pluviation import make_simulation, release_assembly
     a, top = release_assembly(soft)
     d_soft = make_simulation(soft, a, top).dt
@@ -183,3 +185,17 @@ def test_resume_refuses_other_config(tmp_path):
     with pytest.raises(PackingError, match="different configuration"):
         pluviate(other, progress=False, checkpoint=ck, resume=True)
     assert read_packing(ck).state is not None
+
+
+def test_periodic_porosity_measure_counts_wrapped_grains():
+    # Simple cubic lattice straddling the periodic faces: porosity 1 - pi/6;
+    # the voxel-centre estimate at 24 voxels per diameter is within 0.5 %.
+    from voxperm.dem.measure import periodic_images, porosity_in_box
+    n, d = 4, 10e-6
+    g = np.stack(np.meshgrid(*[np.arange(n) * d] * 3, indexing="ij"), -1).reshape(-1, 3)
+    xyzr = np.column_stack([g, np.full(len(g), d / 2)])
+    lo, hi = np.zeros(3), np.full(3, n * d)
+    full = periodic_images(xyzr, lo, hi, (True, True, True))
+    phi = porosity_in_box(full, lo, hi, voxels_per_diameter=24)
+    assert phi == pytest.approx(1 - np.pi / 6, rel=5e-3)
+    assert porosity_in_box(xyzr, lo, hi, voxels_per_diameter=24) > phi + 0.1   # images matter

@@ -112,3 +112,18 @@ def test_distribution_errors():
         Distribution.parse({"distribution": "uniform"}, "size")
     with pytest.raises(ValueError, match="one of"):
         Distribution.parse({"distribution": "weibull", "value": 1}, "size")
+
+
+def test_example_configs_parse():
+    from pathlib import Path
+    from voxperm.dem.config import PackConfig, load_config
+    ex = Path(__file__).parent.parent / "examples"
+    assert load_config(ex / "pack_paper_homogeneous.toml") == PackConfig(base_dir=str(ex))
+    mixed = load_config(ex / "pack_mixed_shapes.toml")
+    assert [c.name for c in mixed.classes] == ["plate", "elongated", "spherical"]
+    rng = np.random.default_rng(0)
+    idx, shapes = sample_grains(mixed.classes, 50, rng)
+    assert len(shapes) == 50
+    from voxperm.dem.shapes import read_pebble_file
+    t = read_pebble_file(ex / "grain_template.csv")
+    assert t.n_pebbles == 3 and np.all(np.diff(t.inertia) >= 0)

@@ -17,7 +17,7 @@ One step (``voxperm.dem._stepper.advance``) is
 
 Fluid drag (Stokes with the Schiller-Naumann finite-Reynolds factor, and the
 rotational Stokes torque) is integrated *exactly* over each half kick for the
-frozen forces: ``v <- v + (F/m - v/tau) * tau * (1 - exp(-h/tau))`` with
+frozen forces (the Reynolds factor is refreshed every 32 steps): ``v <- v + (F/m - v/tau) * tau * (1 - exp(-h/tau))`` with
 ``tau = m / gamma``.  It is stable for any ``h / tau`` and reaches the terminal
 velocity ``F / gamma`` exactly in free fall.
 

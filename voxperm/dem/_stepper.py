@@ -146,8 +146,12 @@ def advance(nsteps, dt, t, step, bodies, pebbles, nlist, walls, fluid, gravity,
     h_rot = -1.0
     for s in range(nsteps):
         h = 0.5 * dt
-        drag_factors(vel, mass, inertia, is_sphere, drag_d, fluid_rho, fluid_mu, h, fac, h != h_rot)
-        h_rot = h
+        # drag factors: refreshed every CHECK_EVERY steps (the finite-Reynolds
+        # factor follows the speed with that lag) and whenever dt changes
+        if h != h_rot or step % CHECK_EVERY == 0:
+            drag_factors(vel, mass, inertia, is_sphere, drag_d, fluid_rho, fluid_mu, h, fac,
+                         h != h_rot)
+            h_rot = h
         kick(vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
              local_damping, omega, vel, angmom)
         drift(pos, vel, quat, angmom, inertia, is_sphere, fixed, fixed_rot, dt, lo, hi, periodic)

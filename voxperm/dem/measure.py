@@ -12,7 +12,7 @@ import numpy as np
 
 from ..raster import spheres_to_image
 
-__all__ = ["bed_surface", "interior_box", "porosity_in_box", "porosity_profile", "BedMeasure",
+__all__ = ["bed_surface", "interior_box", "periodic_images", "porosity_in_box", "porosity_profile", "BedMeasure",
            "measure_bed", "terminal_velocity"]
 
 
@@ -47,6 +47,24 @@ def interior_box(lo, hi, surface, margin, periodic=(False, False, False)):
     if np.any(bhi <= blo):
         raise ValueError(f"the bed is too small for a {margin:.3g} m margin from walls and surface")
     return blo, bhi
+
+
+def periodic_images(xyzr, lo, hi, periodic):
+    """The spheres plus their images across periodic faces (those within one
+    radius of a face), so a box measure near the faces sees the whole grains."""
+    out = np.asarray(xyzr, float)
+    for a in range(3):
+        if not periodic[a]:
+            continue
+        L = hi[a] - lo[a]
+        near_lo = out[:, a] - out[:, 3] < lo[a]
+        near_hi = out[:, a] + out[:, 3] > hi[a]
+        up = out[near_lo].copy()
+        up[:, a] += L
+        dn = out[near_hi].copy()
+        dn[:, a] -= L
+        out = np.vstack([out, up, dn])
+    return out
 
 
 def _grid(blo, bhi, h):
@@ -109,6 +127,14 @@ def measure_bed(xyzr, lo, hi, periodic=(False, False, False), margin=None) -> Be
     xyzr = np.asarray(xyzr, float)
     if margin is None:
         margin = 4.0 * float(np.max(xyzr[:, 3]))
+    if any(periodic):
+        lo_w = np.array(lo, float)
+        hi_w = np.array(hi, float)
+        wrapped = xyzr.copy()
+        for a in range(3):
+            if periodic[a]:
+                wrapped[:, a] = lo_w[a] + (wrapped[:, a] - lo_w[a]) % (hi_w[a] - lo_w[a])
+        xyzr = periodic_images(wrapped, lo_w, hi_w, periodic)
     surf = bed_surface(xyzr, lo, hi)
     blo, bhi = interior_box(lo, [hi[0], hi[1], surf], surf, margin, periodic)
     return BedMeasure(surf, margin, blo, bhi, porosity_in_box(xyzr, blo, bhi))
