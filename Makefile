@@ -32,10 +32,11 @@ test: $(TSTAMP)
 test-all: $(TSTAMP)
 	$(BIN)/python -m pytest -q -m ""
 
-## bench: solver benchmarks (prints tables; see README)
+## bench: solver and DEM benchmarks (prints tables; see README)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/solve_scaling.py
 	$(BIN)/python benchmarks/solve_ct.py
+	$(BIN)/python benchmarks/dem_throughput.py
 
 clean:
 	rm -rf $(VENV) *.egg-info .pytest_cache demo_result.json

@@ -65,6 +65,8 @@ def tile(sim: Simulation, nx: int, ny: int, cfg: PackConfig):
                    pebble_radius=np.concatenate([p.pebble_radius for p in parts]),
                    class_names=a.class_names, **fields)
     from dataclasses import replace
+    from voxperm.dem.particles import spatial_order
+    big = big.subset(spatial_order(big.position, 2 * big.pebble_radius.max()))
     cfg2 = replace(cfg, box_size=(cfg.box_size[0] * nx, cfg.box_size[1] * ny))
     return make_simulation(cfg2, big, sim.hi[2])
 

@@ -138,3 +138,39 @@ def test_local_damping_reduces_the_driving_force():
     sim.run(1000)
     a = (sim.vel[0, 2] - v0) / (sim.t - t0)
     assert a == pytest.approx(-9.81 * (1 - alpha), rel=1e-9)
+
+
+def _roll(mur, steps=20000):
+    mat = Material(kn=1.0, restitution=0.3, friction=0.8, rolling_friction=mur)
+    asm = Assembly.spheres([[0, 0, R]], R, mat)
+    v0 = 1e-3
+    asm.velocity[0] = [v0, 0, 0]
+    asm.angular_velocity[0] = [0, v0 / R, 0]          # rolling without slipping
+    sim = Simulation(asm, Walls([[0, 0, 0]], [[0, 0, 1]]), settings=Settings())
+    sim.run(steps // 4)
+    v1, t1 = sim.vel[0, 0], sim.t
+    sim.run(steps // 4)
+    return (sim.vel[0, 0] - v1) / (sim.t - t1), sim
+
+
+def test_rolling_resistance_decelerates_as_theory():
+    # Rolling on a flat wall against a saturated rolling moment mur * r * W:
+    # m a (1 + I / (m r^2)) = -mur W  =>  a = -(5/7) mur g for a solid sphere.
+    mur = 0.05
+    a, sim = _roll(mur)
+    assert sim.vel[0, 0] > 0, "still rolling"
+    assert a == pytest.approx(-5.0 / 7.0 * mur * 9.81, rel=0.02)
+    a0, sim0 = _roll(0.0)
+    assert abs(a0) < 1e-6 * 9.81                      # no resistance: rolls on
+    assert np.array_equal(sim0.quat[0], [1.0, 0, 0, 0])   # spheres do no orientation work
+
+
+def test_stiffness_from_modulus():
+    # kn = pi E r per grain (PFC's deformability convention)
+    m = Material(youngs_modulus=7e10)
+    assert m.normal_stiffness(4.5e-6) == pytest.approx(np.pi * 7e10 * 4.5e-6)
+    asm = Assembly.spheres([[0, 0, 0]], 4.5e-6, Material(youngs_modulus=7e10, stiffness_ratio=0.5))
+    assert asm.kn[0] == pytest.approx(np.pi * 7e10 * 4.5e-6)
+    assert asm.ks[0] == pytest.approx(0.5 * asm.kn[0])
+    with pytest.raises(ValueError, match="kn .* or youngs_modulus"):
+        Material()

@@ -31,10 +31,10 @@ def _wrap(d, L, per):
 
 # fast-math without the no-NaN/no-Inf assumptions: NaN still propagates to the checks
 @nb.njit(cache=True, parallel=True, fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
-def pair_forces(ppos, prad, pbody, bpos, bvel, bomega, bsphere, pconst, start, nbr, hist, fc, xc,
+def pair_forces(ppos, prad, pbody, bpos, bvel, bomega, bsphere, pconst, start, nbr, hist, fc,
                 tq, ov, box, periodic, dt):
     """Evaluate every listed pair; writes the force on ``i`` (``fc``), the
-    contact point (``xc``), the torques on the bodies of ``i`` and ``j`` about
+    torques on the bodies of ``i`` and ``j`` about
     their centres (``tq[k, 0:3]``, ``tq[k, 3:6]``, rolling moment included) and
     the overlap (``ov``, <= 0 when apart).  ``pconst`` holds the pair constants
     of :func:`voxperm.dem._contact.pair_constants`."""
@@ -56,24 +56,23 @@ def pair_forces(ppos, prad, pbody, bpos, bvel, bomega, bsphere, pconst, start, n
             rr = ri + rj
             dd = d0 * d0 + d1 * d1 + d2 * d2
             if dd >= rr * rr or dd == 0.0:
+                if ov[k] > 0.0:            # the contact just opened: forget its history
+                    for a in range(HIST):
+                        hist[k, a] = 0.0
                 ov[k] = rr - math.sqrt(dd) if dd > 0.0 else rr   # coincident: flagged by the overlap check
-                for a in range(HIST):
-                    hist[k, a] = 0.0
                 continue
             dist = math.sqrt(dd)
             overlap = rr - dist
             ov[k] = overlap
             bj = pbody[j]
-            n0 = d0 / dist
-            n1 = d1 / dist
-            n2 = d2 / dist
+            inv = 1.0 / dist
+            n0 = d0 * inv
+            n1 = d1 * inv
+            n2 = d2 * inv
             a = ri - 0.5 * overlap
             c0 = xi0 + a * n0
             c1 = xi1 + a * n1
             c2 = xi2 + a * n2
-            xc[k, 0] = c0
-            xc[k, 1] = c1
-            xc[k, 2] = c2
             # lever arms from the two bodies' centres (a sphere is its own pebble)
             if bsphere[bi]:
                 li0 = a * n0

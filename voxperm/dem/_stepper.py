@@ -134,7 +134,7 @@ def advance(nsteps, dt, t, step, bodies, pebbles, nlist, walls, fluid, gravity,
     (pos, vel, angmom, quat, force, torque, omega, mass, inertia, weight, drag_d, bradius,
      kn_b, ks_b, zeta_b, mu_b, mur_b, is_sphere, fixed, fixed_rot, pstart) = bodies
     ppos, prad, pbody, poff, pf, pt = pebbles
-    start, nbr, hist, rstart, rk, pconst, fc, xc, tq, ov, ref = nlist
+    start, nbr, hist, rstart, rk, pconst, fc, tq, ov, ref = nlist
     wall_p, wall_n, wall_v, wall_kn, wall_mu, whist, wf, wov = walls
     fluid_rho, fluid_mu, local_damping = fluid[0], fluid[1], fluid[2]
     box = hi - lo
@@ -166,16 +166,15 @@ def advance(nsteps, dt, t, step, bodies, pebbles, nlist, walls, fluid, gravity,
             pconst = pair_constants(pbody, prad, nbr, start, mass, kn_b, ks_b, zeta_b, mu_b, mur_b)
             K = nbr.shape[0]
             fc = np.zeros((K, 3))
-            xc = np.zeros((K, 3))
             tq = np.zeros((K, 6))
-            ov = np.zeros(K)
+            ov = np.ones(K)      # "was touching": the first evaluation clears stale history
             ref = ppos.copy()
             rebuilt = True
         # velocities predicted at the end of the step, for the dashpots
         kick(vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
              local_damping, omega, vpred, lpred)
         omega_world(quat, lpred, inertia, is_sphere, fixed_rot, omega)
-        pair_forces(ppos, prad, pbody, pos, vpred, omega, is_sphere, pconst, start, nbr, hist, fc, xc, tq, ov,
+        pair_forces(ppos, prad, pbody, pos, vpred, omega, is_sphere, pconst, start, nbr, hist, fc, tq, ov,
                     box, periodic, dt)
         gather(ppos, prad, pbody, pos, vpred, omega, mass, kn_b, ks_b, zeta_b, mu_b, mur_b,
                start, rstart, rk, fc, tq, ov, wall_p, wall_n, wall_v, wall_kn, wall_mu,
@@ -202,4 +201,4 @@ def advance(nsteps, dt, t, step, bodies, pebbles, nlist, walls, fluid, gravity,
             dt = safety * critical_dt(pbody, prad, pstart, mass, inertia, is_sphere, fixed_rot,
                                       bradius, kn_b, ks_b, start, nbr, ov, wov, wall_kn)
     omega_world(quat, angmom, inertia, is_sphere, fixed_rot, omega)
-    return status, info, dt, t, step, (start, nbr, hist, rstart, rk, pconst, fc, xc, tq, ov, ref)
+    return status, info, dt, t, step, (start, nbr, hist, rstart, rk, pconst, fc, tq, ov, ref)

@@ -23,7 +23,7 @@ import numpy as np
 
 from .config import PackConfig
 from .measure import measure_bed, terminal_velocity
-from .particles import Assembly, random_quaternions
+from .particles import Assembly, random_quaternions, spatial_order
 from .sampling import sample_grains
 from .simulation import Settings, Simulation, Walls
 
@@ -112,7 +112,10 @@ def release_assembly(cfg: PackConfig, rng=None):
     ns = np.array([not s.is_sphere for s in shapes])
     if ns.any():
         quat[ns] = random_quaternions(int(ns.sum()), rng)
-    asm = Assembly.from_shapes(shapes, pos, quat, material=cfg.material, shape_class=cls_idx,
+    # grains numbered along a space-filling curve: memory locality in the force loops
+    order = spatial_order(pos, 2.0 * rb.max())
+    asm = Assembly.from_shapes([shapes[i] for i in order], pos[order], quat[order],
+                               material=cfg.material, shape_class=cls_idx[order],
                                class_names=[c.name for c in cfg.classes])
     return asm, float(top)
 
@@ -154,16 +157,17 @@ class PluviationResult:
 
 
 def _log_line(sim, ke_ref, wall_s):
-    e = sim.energy()
     pc = sim.pair_contacts()
+    wc = sim.wall_contacts()
+    e = sim.energy(pc, wc)
+    ratio = pc["overlap"] / np.minimum(sim.prad[pc["i"]], sim.prad[pc["j"]])
     return dict(step=int(sim.step), time=float(sim.t), dt=float(sim.dt), wall_seconds=float(wall_s),
                 kinetic=e["kinetic"], elastic=e["elastic"], potential=e["potential"],
                 kinetic_ratio=e["kinetic"] / ke_ref if ke_ref > 0 else 0.0,
-                contacts=int(len(pc["i"]) + len(sim.wall_contacts()["pebble"])),
-                unbalanced_ratio=float(sim.unbalanced_force_ratio()),
-                coordination_number=float(sim.coordination_number()),
-                max_overlap_ratio=float((pc["overlap"] / np.minimum(sim.prad[pc["i"]], sim.prad[pc["j"]])).max())
-                if len(pc["i"]) else 0.0)
+                contacts=int(len(pc["i"]) + len(wc["pebble"])),
+                unbalanced_ratio=float(sim.unbalanced_force_ratio(pc, wc)),
+                coordination_number=float(sim.coordination_number(pc=pc)),
+                max_overlap_ratio=float(ratio.max()) if len(ratio) else 0.0)
 
 
 def pack_stats(sim: Simulation, cfg: PackConfig | None = None, seconds=None, steps=None) -> dict:

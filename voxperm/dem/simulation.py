@@ -256,7 +256,7 @@ class Simulation:
         k = len(nbr)
         pconst = pair_constants(self.pbody, self.prad, nbr, start, self.mass, self.kn, self.ks,
                                 self.zeta, self.mu, self.mur)
-        self.nlist = (start, nbr, hist, rstart, rk, pconst, np.zeros((k, 3)), np.zeros((k, 3)),
+        self.nlist = (start, nbr, hist, rstart, rk, pconst, np.zeros((k, 3)),
                       np.zeros((k, 6)), np.zeros(k), self.ppos.copy())
         self._forces(0.0)
 
@@ -265,13 +265,13 @@ class Simulation:
         tangential springs unchanged)."""
         from ._forces import gather, pair_forces
         from ._motion import body_sums, omega_world
-        start, nbr, hist, rstart, rk, pconst, fc, xc, tq, ov, ref = self.nlist
+        start, nbr, hist, rstart, rk, pconst, fc, tq, ov, ref = self.nlist
         W = self.walls
         box = self.hi - self.lo
         omega_world(self.quat, self.angmom, self.inertia, self.is_sphere, self.fixed_rot, self.omega)
         pair_forces(self.ppos, self.prad, self.pbody, self.pos, self.vel, self.omega,
                     self.is_sphere, pconst,
-                    start, nbr, hist, fc, xc, tq, ov, box, self.periodic, dt)
+                    start, nbr, hist, fc, tq, ov, box, self.periodic, dt)
         gather(self.ppos, self.prad, self.pbody, self.pos, self.vel, self.omega, self.mass,
                self.kn, self.ks, self.zeta, self.mu, self.mur, start, rstart, rk, fc, tq,
                ov, W.point, W.normal, W.velocity, W.kn, W.friction, self.whist, self.wf, self.wov,
@@ -331,7 +331,7 @@ class Simulation:
         """Touching pebble pairs: dict of arrays ``i, j`` (pebbles), ``bi, bj``
         (bodies), ``normal`` (i to j), ``force`` (on i), ``point``, ``overlap``,
         ``kn``."""
-        start, nbr, hist, rstart, rk, pconst, fc, xc, tq, ov, ref = self.nlist
+        start, nbr, hist, rstart, rk, pconst, fc, tq, ov, ref = self.nlist
         rows = np.repeat(np.arange(len(self.prad)), np.diff(start))
         on = ov > 0
         i, j = rows[on], nbr[on]
@@ -343,7 +343,8 @@ class Simulation:
         nrm = d / np.linalg.norm(d, axis=1, keepdims=True)
         bi, bj = self.pbody[i], self.pbody[j]
         kn = self.kn[bi] * self.kn[bj] / (self.kn[bi] + self.kn[bj])
-        return dict(i=i, j=j, bi=bi, bj=bj, normal=nrm, force=fc[on].copy(), point=xc[on].copy(),
+        point = self.ppos[i] + (self.prad[i] - 0.5 * ov[on])[:, None] * nrm
+        return dict(i=i, j=j, bi=bi, bj=bj, normal=nrm, force=fc[on].copy(), point=point,
                     overlap=ov[on].copy(), kn=kn, shear=hist[on, :3].copy())
 
     def wall_contacts(self):
@@ -357,7 +358,7 @@ class Simulation:
         """Total force exerted by the grains on each wall (W, 3)."""
         return self.wf.sum(axis=0)
 
-    def energy(self) -> dict:
+    def energy(self, pc=None, wc=None) -> dict:
         """Kinetic (translational, rotational), elastic and gravitational energy (J).
 
         Inertial masses are used for the kinetic terms (they include density
@@ -365,10 +366,10 @@ class Simulation:
         """
         kt = 0.5 * float(np.sum(self.mass * np.sum(self.vel ** 2, axis=1)))
         kr = 0.5 * float(np.sum(self.angular_velocity() * self.angmom))
-        pc = self.pair_contacts()
+        pc = self.pair_contacts() if pc is None else pc
         ks = self.ks[pc["bi"]] * self.ks[pc["bj"]] / np.maximum(self.ks[pc["bi"]] + self.ks[pc["bj"]], 1e-300)
         el = 0.5 * float(np.sum(pc["kn"] * pc["overlap"] ** 2 + ks * np.sum(pc["shear"] ** 2, axis=1)))
-        wc = self.wall_contacts()
+        wc = self.wall_contacts() if wc is None else wc
         if len(wc["pebble"]):
             b = wc["body"]
             kw = self.walls.kn[wc["wall"]]
@@ -380,24 +381,24 @@ class Simulation:
         return dict(translational=kt, rotational=kr, kinetic=kt + kr, elastic=el, potential=pot,
                     total=kt + kr + el + pot)
 
-    def unbalanced_force_ratio(self) -> float:
+    def unbalanced_force_ratio(self, pc=None, wc=None) -> float:
         """Mean net force on the free bodies (contacts, weight and buoyancy; drag
         excluded, so a grain settling at terminal velocity is unbalanced) over
         the mean contact force.  ``inf`` without contacts."""
         free = ~self.fixed
         net = float(np.mean(np.linalg.norm(self.force[free], axis=1))) if free.any() else 0.0
-        pc = self.pair_contacts()
-        wc = self.wall_contacts()
+        pc = self.pair_contacts() if pc is None else pc
+        wc = self.wall_contacts() if wc is None else wc
         f = np.concatenate([np.linalg.norm(pc["force"], axis=1), np.linalg.norm(wc["force"], axis=1)])
         if len(f) == 0 or f.mean() == 0:
             return float("inf")
         return net / float(f.mean())
 
-    def coordination_number(self, exclude_rattlers: bool = False) -> float:
+    def coordination_number(self, exclude_rattlers: bool = False, pc=None) -> float:
         """Mean number of touching bodies per body (pebble contacts of the same
         two clumps count once; walls excluded).  ``exclude_rattlers`` drops
         bodies with fewer than two contacts (one pass)."""
-        pc = self.pair_contacts()
+        pc = self.pair_contacts() if pc is None else pc
         pairs = np.unique(np.sort(np.column_stack([pc["bi"], pc["bj"]]), axis=1), axis=0)
         n = self.n_bodies
         deg = np.bincount(pairs.ravel(), minlength=n) if len(pairs) else np.zeros(n, int)
@@ -416,7 +417,7 @@ class Simulation:
     def state(self) -> dict:
         """Everything that evolves, for bit-exact restart (arrays copied)."""
         d = {k: getattr(self, k).copy() for k in self._STATE}
-        names = ("start", "nbr", "hist", "rstart", "rk", "pconst", "fc", "xc", "tq", "ov", "ref")
+        names = ("start", "nbr", "hist", "rstart", "rk", "pconst", "fc", "tq", "ov", "ref")
         d.update({f"nl_{k}": v.copy() for k, v in zip(names, self.nlist)})
         d.update(wall_point=self.walls.point.copy(), wall_velocity=self.walls.velocity.copy(),
                  t=self.t, step=self.step, dt=self.dt)
@@ -426,7 +427,7 @@ class Simulation:
         """Restore a :meth:`state` (the same assembly, walls and settings)."""
         for k in self._STATE:
             getattr(self, k)[...] = d[k]
-        names = ("start", "nbr", "hist", "rstart", "rk", "pconst", "fc", "xc", "tq", "ov", "ref")
+        names = ("start", "nbr", "hist", "rstart", "rk", "pconst", "fc", "tq", "ov", "ref")
         self.nlist = tuple(np.array(d[f"nl_{k}"]) for k in names)
         self.walls.point[...] = d["wall_point"]
         self.walls.velocity[...] = d["wall_velocity"]

@@ -237,7 +237,7 @@ def read_csv(path, material=None, scale: float = 1.0):
     xyzr = data[:, [cols.index(c) for c in need]] * scale
     if not np.all(np.isfinite(xyzr)) or np.any(xyzr[:, 3] <= 0):
         raise PackingError(f"{path}: non-finite values or non-positive radii")
-    material = material or Material(kn=0.05)
+    material = material or Material(kn=0.03)
     if "body" not in cols:
         return Assembly.spheres(xyzr[:, :3], xyzr[:, 3], material)
     body = data[:, cols.index("body")].astype(np.int64)
