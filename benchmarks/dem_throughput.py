@@ -81,11 +81,13 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--json")
-    ap.add_argument("--skip-pluviation", action="store_true")
+    ap.add_argument("--cases", default="pluviation,beds,clumps",
+                    help="comma list of: pluviation, beds, clumps")
     args = ap.parse_args()
+    cases = set(args.cases.split(","))
     rows = []
 
-    if not args.skip_pluviation:
+    if "pluviation" in cases:
         cfg = PackConfig()
         t = time.perf_counter()
         res = pluviate(cfg, progress=False)
@@ -97,33 +99,39 @@ def main():
                         f"Z={st['coordination_number']:.2f} t_sim={st['simulated_time_s']:.2f}s"))
         print(rows[-1], flush=True)
 
-    bed_cfg = PackConfig(n_particles=5000, box_size=(120e-6, 120e-6), periodic=True,
-                         release_height=10e-6)
-    t = time.perf_counter()
-    bed = pluviate(bed_cfg, progress=False)
-    print(f"(periodic 5k bed settled={bed.settled} in {time.perf_counter() - t:.0f} s, "
-          f"porosity {bed.stats['porosity']:.3f})", flush=True)
-    sim = bed.simulation
-    el, rate = time_steps(sim, args.steps)
-    rows.append(row("bed 5k spheres", sim, args.steps, el, rate))
-    print(rows[-1], flush=True)
+    if "beds" in cases:
+        bed_cfg = PackConfig(n_particles=5000, box_size=(120e-6, 120e-6), periodic=True,
+                             release_height=10e-6)
+        t = time.perf_counter()
+        bed = pluviate(bed_cfg, progress=False)
+        print(f"(periodic 5k bed settled={bed.settled} in {time.perf_counter() - t:.0f} s, "
+              f"porosity {bed.stats['porosity']:.3f})", flush=True)
+        sim = bed.simulation
+        el, rate = time_steps(sim, args.steps)
+        rows.append(row("bed 5k spheres", sim, args.steps, el, rate))
+        print(rows[-1], flush=True)
 
-    big = tile(sim, 5, 2, bed_cfg)
-    el, rate = time_steps(big, args.steps)
-    rows.append(row("bed 50k spheres", big, args.steps, el, rate))
-    print(rows[-1], flush=True)
+        big = tile(sim, 5, 2, bed_cfg)
+        el, rate = time_steps(big, args.steps)
+        rows.append(row("bed 50k spheres", big, args.steps, el, rate))
+        print(rows[-1], flush=True)
 
-    rods = (GrainClass("rod4", 1.0, Distribution("fixed", value=9e-6), "ellipsoid",
-                       Distribution("fixed", value=0.5), Distribution("fixed", value=1.0), n_pebbles=4),)
-    ccfg = PackConfig(n_particles=5000, box_size=(120e-6, 120e-6), periodic=True,
-                      release_height=10e-6, classes=rods)
-    t = time.perf_counter()
-    cl = pluviate(ccfg, progress=False)
-    print(f"(periodic 5k clump bed settled={cl.settled} in {time.perf_counter() - t:.0f} s)", flush=True)
-    el, rate = time_steps(cl.simulation, args.steps)
-    rows.append(row("bed 5k 4-pebble clumps", cl.simulation, args.steps, el, rate,
-                    f"{rate * 4 / 1e6:.1f} M pebble-steps/s"))
-    print(rows[-1], flush=True)
+    if "clumps" in cases:
+        # elongated grains settle slowly; the bed is timed once it is nearly at rest
+        # (at most 3 s simulated: landed, nearly at rest), which the settled flag in the note says
+        rods = (GrainClass("rod4", 1.0, Distribution("fixed", value=9e-6), "ellipsoid",
+                           Distribution("fixed", value=0.5), Distribution("fixed", value=1.0),
+                           n_pebbles=4),)
+        ccfg = PackConfig(n_particles=5000, box_size=(120e-6, 120e-6), periodic=True,
+                          release_height=10e-6, classes=rods, max_time=3.0)
+        t = time.perf_counter()
+        cl = pluviate(ccfg, progress=False)
+        print(f"(periodic 5k clump bed settled={cl.settled} in {time.perf_counter() - t:.0f} s, "
+              f"unbalanced {cl.stats['unbalanced_ratio']:.3g})", flush=True)
+        el, rate = time_steps(cl.simulation, args.steps)
+        rows.append(row("bed 5k 4-pebble clumps", cl.simulation, args.steps, el, rate,
+                        f"{rate * 4 / 1e6:.1f} M pebble-steps/s; settled={cl.settled}"))
+        print(rows[-1], flush=True)
 
     print()
     print(f"{'case':28} {'bodies':>7} {'pebbles':>7} {'cont/body':>9} {'steps':>7} {'s':>7} "

@@ -16,7 +16,9 @@ def _collide(kn, e, safety=0.5):
     v0 = 1e-3
     asm.velocity[0] = [v0, 0, 0]
     asm.velocity[1] = [-v0, 0, 0]
-    sim = Simulation(asm, settings=Settings(gravity=(0, 0, 0), safety=safety))
+    dt = Simulation(asm, settings=Settings(gravity=(0, 0, 0), safety=safety)).dt
+    # a fixed step (the automatic one changes when the contact forms)
+    sim = Simulation(asm, settings=Settings(gravity=(0, 0, 0), dt=dt))
     # contact duration pi / omega_d; run twice that
     m = asm.mass[0]
     z = damping_ratio(e)

@@ -35,6 +35,7 @@ def test_frictional_spheres_porosity(frictional_bed):
     # (random loose packing of frictional spheres is ~0.40-0.44).
     res = frictional_bed
     st = res.stats
+    print(f"frictional bed: porosity {st['porosity']:.4f}, Z {st['coordination_number']:.2f}")
     assert res.settled
     assert 0.38 <= st["porosity"] <= 0.44
     assert st["lost_particles"] == 0
@@ -47,7 +48,8 @@ def test_frictional_spheres_porosity(frictional_bed):
 
 def test_frictionless_spheres_porosity():
     # Frictionless spheres settle close to random close packing: 0.36-0.39.
-    res = pluviate(_small(material=Material(kn=0.05, friction=0.0)), progress=False)
+    res = pluviate(_small(material=Material(kn=0.03, friction=0.0)), progress=False)
+    print(f"frictionless bed: porosity {res.stats['porosity']:.4f}, Z {res.stats['coordination_number']:.2f}")
     assert res.settled
     assert 0.36 <= res.stats["porosity"] <= 0.39
 
@@ -87,6 +89,7 @@ def test_mixed_shapes_lie_flat():
     ns = ~asm.is_sphere
     before = _inclination_deg(asm0)[ns].mean()
     after = _inclination_deg(asm)[ns].mean()
+    print(f"mixed bed: mean long-axis inclination {before:.1f} deg released, {after:.1f} deg settled")
     assert res.stats["lost_particles"] == 0
     assert abs(before - 32.7) < 4.0       # sanity: release is isotropic
     assert after < 32.7 - 5.0
@@ -180,7 +183,7 @@ def test_resume_refuses_other_config(tmp_path):
     res = pluviate(cfg, progress=False)
     ck = tmp_path / "x.ckpt"
     write_checkpoint(ck, cfg, res.simulation, res.log, 1.0)
-    other = replace(cfg, material=Material(kn=0.05, friction=0.1))
+    other = replace(cfg, material=Material(kn=0.03, friction=0.1))
     from voxperm.io.packing import PackingError
     with pytest.raises(PackingError, match="different configuration"):
         pluviate(other, progress=False, checkpoint=ck, resume=True)

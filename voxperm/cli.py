@@ -246,6 +246,61 @@ def cmd_pack(args):
     return 0
 
 
+def _stage_table(records, out):
+    names = []
+    for r in records:
+        for k in r.get("mean_inclination_deg", {}):
+            if k not in names:
+                names.append(k)
+    head = (f"{'target MPa':>10} {'wall MPa':>9} {'LW zz MPa':>9} {'porosity':>8} {'d phi':>7} "
+            f"{'Z':>5} " + " ".join(f"{'incl ' + n[:8]:>13}" for n in names) + f" {'steps':>7} {'s':>6}")
+    print(head, file=out)
+    prev = None
+    for r in records:
+        dphi = "" if prev is None else f"{r['porosity'] - prev:+.4f}"
+        prev = r["porosity"]
+        inc = " ".join(f"{r['mean_inclination_deg'].get(n, float('nan')):13.2f}" for n in names)
+        print(f"{r['stress_mpa']:10.3g} {r['wall_stress_mpa']:9.4f} {r['love_weber_zz_mpa']:9.4f} "
+              f"{r['porosity']:8.4f} {dphi:>7} {r['coordination_number']:5.2f} {inc} "
+              f"{r['steps']:7d} {r['seconds']:6.1f}", file=out)
+
+
+def cmd_compact(args):
+    from .dem import BlowUpError
+    from .dem.compaction import CompactionConfig, compact, parse_stresses
+    from .io.packing import read_packing
+
+    cfg = CompactionConfig(stresses_mpa=parse_stresses(args.stress_mpa),
+                           youngs_modulus=args.youngs_modulus, local_damping=args.local_damping,
+                           density_scaling=args.density_scaling, tolerance=args.tolerance,
+                           lateral=args.lateral, max_steps_per_stage=args.max_steps)
+    pk = read_packing(args.packing, stage=args.stage)
+    try:
+        records = compact(pk, cfg, args.out, resume=args.resume, progress=not args.quiet)
+    except BlowUpError as e:
+        print(f"voxperm: error: {e}", file=sys.stderr)
+        return 3
+    _stage_table(records, sys.stdout)
+    if args.json:
+        _write_json(args.json, records)
+    if args.csv_dir:
+        from .io.packing import read_packing as rp, write_csv
+        d = Path(args.csv_dir)
+        d.mkdir(parents=True, exist_ok=True)
+        for i, r in enumerate(records):
+            st = rp(args.out, stage=i)
+            write_csv(d / f"stage_{i:03d}_{r['stress_mpa']:g}MPa.csv", st.assembly)
+    if args.plot:
+        from .dem.plots import plot_stages
+        plot_stages(records, args.plot)
+    bad = [r["stress_mpa"] for r in records if r.get("converged") is False]
+    if bad:
+        print(f"voxperm: error: stages {bad} MPa did not reach equilibrium within --max-steps "
+              f"{args.max_steps}; their state is saved in {args.out}", file=sys.stderr)
+        return 4
+    return 0
+
+
 def cmd_info_packing(args):
     from .dem.pluviation import pack_stats
     from .dem.simulation import Settings, Simulation
@@ -353,6 +408,27 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--json", help="write run statistics as JSON")
     k.add_argument("--quiet", action="store_true", help="no progress bar")
     k.set_defaults(func=cmd_pack)
+
+    c = sub.add_parser("compact", help="staged compaction of a packing by a servo-controlled wall")
+    c.add_argument("packing", help="packing file from 'voxperm pack' (.h5)")
+    c.add_argument("--stress-mpa", default="0:16:1", help="target stresses: start:stop:step (stop "
+                   "included) or a list 0,1,2 (default 0:16:1)")
+    c.add_argument("--out", required=True, help="stage file to write (.h5, one group per stage)")
+    c.add_argument("--stage", help="start from this stage of a staged input file")
+    c.add_argument("--youngs-modulus", type=float, default=7e10,
+                   help="grain modulus for the loading stiffness kn = pi E r (default 7e10, quartz)")
+    c.add_argument("--lateral", choices=("fixed", "servo"), default="fixed",
+                   help="lateral walls fixed (oedometric, default) or servo-controlled (isotropic)")
+    c.add_argument("--tolerance", type=float, default=0.01, help="stress tolerance (default 0.01)")
+    c.add_argument("--local-damping", type=float, default=0.7, help="quasi-static local damping")
+    c.add_argument("--density-scaling", type=float, default=1.0, help="inertia scaling (default 1)")
+    c.add_argument("--max-steps", type=int, default=400_000, help="step limit per stage")
+    c.add_argument("--resume", action="store_true", help="continue after the last stage in OUT")
+    c.add_argument("--json", help="write the stage list as JSON")
+    c.add_argument("--csv-dir", help="write each stage's spheres/pebbles as x,y,z,r CSV here")
+    c.add_argument("--plot", help="PNG of inclination and porosity vs stress (needs the viz extra)")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.set_defaults(func=cmd_compact)
     return p
 
 

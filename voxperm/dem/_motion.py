@@ -60,28 +60,74 @@ def _phi(h, m, gamma):
     return -tau * math.expm1(-h / tau), 1.0 / tau
 
 
-@nb.njit(cache=True, parallel=True)
-def omega_world(quat, angmom, inertia, is_sphere, fixed_rot, omega):
-    """Space-frame angular velocity ``R I^-1 R^T L`` (``L / I`` for spheres)."""
-    n = quat.shape[0]
-    for b in nb.prange(n):
-        if fixed_rot[b]:
-            omega[b, 0] = 0.0
-            omega[b, 1] = 0.0
-            omega[b, 2] = 0.0
-            continue
-        if is_sphere[b]:
-            for a in range(3):
-                omega[b, a] = angmom[b, a] / inertia[b, 0]
-            continue
-        R = np.empty((3, 3))
-        quat_to_matrix(quat[b], R)
+# -- per-body operations (inlined into the loops below) ---------------------------------
+@nb.njit(cache=True, inline="always")
+def _omega_body(b, quat, angmom, inertia, is_sphere, fixed_rot, omega):
+    if fixed_rot[b]:
+        omega[b, 0] = 0.0
+        omega[b, 1] = 0.0
+        omega[b, 2] = 0.0
+        return
+    if is_sphere[b]:
         for a in range(3):
-            omega[b, a] = 0.0
-        for k in range(3):
-            pk = (R[0, k] * angmom[b, 0] + R[1, k] * angmom[b, 1] + R[2, k] * angmom[b, 2]) / inertia[b, k]
-            for a in range(3):
-                omega[b, a] += R[a, k] * pk
+            omega[b, a] = angmom[b, a] / inertia[b, 0]
+        return
+    R = np.empty((3, 3))
+    quat_to_matrix(quat[b], R)
+    for a in range(3):
+        omega[b, a] = 0.0
+    for k in range(3):
+        pk = (R[0, k] * angmom[b, 0] + R[1, k] * angmom[b, 1] + R[2, k] * angmom[b, 2]) / inertia[b, k]
+        for a in range(3):
+            omega[b, a] += R[a, k] * pk
+
+
+@nb.njit(cache=True, inline="always")
+def _kick_body(b, vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
+               local_damping, omega, vel_out, angmom_out):
+    if fixed[b]:
+        for a in range(3):
+            vel_out[b, a] = vel[b, a]
+            angmom_out[b, a] = angmom[b, a]
+        return
+    m = mass[b]
+    phi = fac[b, 0]
+    itau = fac[b, 1]
+    for a in range(3):
+        f = force[b, a]
+        if local_damping > 0.0 and vel[b, a] != 0.0:
+            f -= local_damping * abs(f) * (1.0 if vel[b, a] > 0.0 else -1.0)
+        vel_out[b, a] = vel[b, a] + (f / m - vel[b, a] * itau) * phi
+    if fixed_rot[b]:
+        for a in range(3):
+            angmom_out[b, a] = angmom[b, a]
+        return
+    if is_sphere[b]:
+        phi = fac[b, 2]
+        itau = fac[b, 3]
+        for a in range(3):
+            t = torque[b, a]
+            if local_damping > 0.0 and omega[b, a] != 0.0:
+                t -= local_damping * abs(t) * (1.0 if omega[b, a] > 0.0 else -1.0)
+            angmom_out[b, a] = angmom[b, a] + (t - angmom[b, a] * itau) * phi
+        return
+    R = np.empty((3, 3))
+    quat_to_matrix(quat[b], R)
+    tq = np.empty(3)
+    for a in range(3):
+        t = torque[b, a]
+        if local_damping > 0.0 and omega[b, a] != 0.0:
+            t -= local_damping * abs(t) * (1.0 if omega[b, a] > 0.0 else -1.0)
+        tq[a] = t
+    dl = np.zeros(3)
+    for k in range(3):
+        pk = R[0, k] * angmom[b, 0] + R[1, k] * angmom[b, 1] + R[2, k] * angmom[b, 2]
+        tk = R[0, k] * tq[0] + R[1, k] * tq[1] + R[2, k] * tq[2]
+        dk = (tk - pk * fac[b, 3 + 2 * k]) * fac[b, 2 + 2 * k]
+        for a in range(3):
+            dl[a] += R[a, k] * dk
+    for a in range(3):
+        angmom_out[b, a] = angmom[b, a] + dl[a]
 
 
 @nb.njit(cache=True, parallel=True)
@@ -120,62 +166,6 @@ def drag_factors(vel, mass, inertia, is_sphere, drag_d, fluid_rho, fluid_mu, h, 
             fac[b, 3 + 2 * k] = itau
 
 
-@nb.njit(cache=True, parallel=True)
-def kick(vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
-         local_damping, omega, vel_out, angmom_out):
-    """Kick with drag integrated exactly (see module doc and
-    :func:`drag_factors`): the new velocity and angular momentum go to
-    ``vel_out`` / ``angmom_out`` (which may be ``vel`` / ``angmom`` themselves).
-
-    ``omega`` is the angular velocity used for the sign of local damping only.
-    """
-    n = vel.shape[0]
-    for b in nb.prange(n):
-        if fixed[b]:
-            for a in range(3):
-                vel_out[b, a] = vel[b, a]
-                angmom_out[b, a] = angmom[b, a]
-            continue
-        m = mass[b]
-        phi = fac[b, 0]
-        itau = fac[b, 1]
-        for a in range(3):
-            f = force[b, a]
-            if local_damping > 0.0 and vel[b, a] != 0.0:
-                f -= local_damping * abs(f) * (1.0 if vel[b, a] > 0.0 else -1.0)
-            vel_out[b, a] = vel[b, a] + (f / m - vel[b, a] * itau) * phi
-        if fixed_rot[b]:
-            for a in range(3):
-                angmom_out[b, a] = angmom[b, a]
-            continue
-        if is_sphere[b]:
-            phi = fac[b, 2]
-            itau = fac[b, 3]
-            for a in range(3):
-                t = torque[b, a]
-                if local_damping > 0.0 and omega[b, a] != 0.0:
-                    t -= local_damping * abs(t) * (1.0 if omega[b, a] > 0.0 else -1.0)
-                angmom_out[b, a] = angmom[b, a] + (t - angmom[b, a] * itau) * phi
-        else:
-            R = np.empty((3, 3))
-            quat_to_matrix(quat[b], R)
-            tq = np.empty(3)
-            for a in range(3):
-                t = torque[b, a]
-                if local_damping > 0.0 and omega[b, a] != 0.0:
-                    t -= local_damping * abs(t) * (1.0 if omega[b, a] > 0.0 else -1.0)
-                tq[a] = t
-            dl = np.zeros(3)
-            for k in range(3):
-                pk = R[0, k] * angmom[b, 0] + R[1, k] * angmom[b, 1] + R[2, k] * angmom[b, 2]
-                tk = R[0, k] * tq[0] + R[1, k] * tq[1] + R[2, k] * tq[2]
-                dk = (tk - pk * fac[b, 3 + 2 * k]) * fac[b, 2 + 2 * k]
-                for a in range(3):
-                    dl[a] += R[a, k] * dk
-            for a in range(3):
-                angmom_out[b, a] = angmom[b, a] + dl[a]
-
-
 @nb.njit(cache=True, inline="always")
 def _rotate_axis(q, pi, inertia, k, h):
     """Exact free rotation about body axis k for time h: q <- q (x) e^{theta/2 e_k},
@@ -210,65 +200,135 @@ def _rotate_axis(q, pi, inertia, k, h):
         q[3] = z * ch + w * sh
 
 
+@nb.njit(cache=True, inline="always")
+def _drift_body(b, pos, vel, quat, angmom, inertia, is_sphere, fixed, fixed_rot, dt, lo, hi,
+                periodic):
+    if fixed[b]:
+        return
+    for a in range(3):
+        pos[b, a] += vel[b, a] * dt
+        if periodic[a]:
+            L = hi[a] - lo[a]
+            if pos[b, a] < lo[a] or pos[b, a] >= hi[a]:
+                pos[b, a] = lo[a] + (pos[b, a] - lo[a]) % L
+    if is_sphere[b] or fixed_rot[b]:
+        return
+    R = np.empty((3, 3))
+    quat_to_matrix(quat[b], R)
+    pi = np.empty(3)
+    for k in range(3):
+        pi[k] = R[0, k] * angmom[b, 0] + R[1, k] * angmom[b, 1] + R[2, k] * angmom[b, 2]
+    q = quat[b]
+    I = inertia[b]
+    _rotate_axis(q, pi, I, 0, 0.5 * dt)
+    _rotate_axis(q, pi, I, 1, 0.5 * dt)
+    _rotate_axis(q, pi, I, 2, dt)
+    _rotate_axis(q, pi, I, 1, 0.5 * dt)
+    _rotate_axis(q, pi, I, 0, 0.5 * dt)
+    nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    for a in range(4):
+        q[a] /= nq
+
+
+@nb.njit(cache=True, inline="always")
+def _pebbles_body(b, pos, quat, is_sphere, pstart, poff, ppos):
+    if is_sphere[b]:
+        p = pstart[b]
+        for a in range(3):
+            ppos[p, a] = pos[b, a]
+        return
+    R = np.empty((3, 3))
+    quat_to_matrix(quat[b], R)
+    for p in range(pstart[b], pstart[b + 1]):
+        for a in range(3):
+            ppos[p, a] = pos[b, a] + R[a, 0] * poff[p, 0] + R[a, 1] * poff[p, 1] + R[a, 2] * poff[p, 2]
+
+
+@nb.njit(cache=True, inline="always")
+def _sums_body(b, pf, pt, pstart, weight, gravity, force, torque):
+    for a in range(3):
+        f = weight[b] * gravity[a]
+        t = 0.0
+        for p in range(pstart[b], pstart[b + 1]):
+            f += pf[p, a]
+            t += pt[p, a]
+        force[b, a] = f
+        torque[b, a] = t
+
+
+# -- loops over bodies ---------------------------------------------------------------
+@nb.njit(cache=True, parallel=True)
+def omega_world(quat, angmom, inertia, is_sphere, fixed_rot, omega):
+    """Space-frame angular velocity ``R I^-1 R^T L`` (``L / I`` for spheres)."""
+    for b in nb.prange(quat.shape[0]):
+        _omega_body(b, quat, angmom, inertia, is_sphere, fixed_rot, omega)
+
+
+@nb.njit(cache=True, parallel=True)
+def kick(vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
+         local_damping, omega, vel_out, angmom_out):
+    """Kick with drag integrated exactly (see module doc and
+    :func:`drag_factors`): the new velocity and angular momentum go to
+    ``vel_out`` / ``angmom_out`` (which may be ``vel`` / ``angmom`` themselves).
+    ``omega`` is the angular velocity used for the sign of local damping only."""
+    for b in nb.prange(vel.shape[0]):
+        _kick_body(b, vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
+                   local_damping, omega, vel_out, angmom_out)
+
+
 @nb.njit(cache=True, parallel=True)
 def drift(pos, vel, quat, angmom, inertia, is_sphere, fixed, fixed_rot, dt, lo, hi, periodic):
     """Positions over dt; rotation of non-spherical bodies by the splitting."""
-    n = pos.shape[0]
-    for b in nb.prange(n):
-        if fixed[b]:
-            continue
-        for a in range(3):
-            pos[b, a] += vel[b, a] * dt
-            if periodic[a]:
-                L = hi[a] - lo[a]
-                if pos[b, a] < lo[a] or pos[b, a] >= hi[a]:
-                    pos[b, a] = lo[a] + (pos[b, a] - lo[a]) % L
-        if is_sphere[b] or fixed_rot[b]:
-            continue
-        R = np.empty((3, 3))
-        quat_to_matrix(quat[b], R)
-        pi = np.empty(3)
-        for k in range(3):
-            pi[k] = R[0, k] * angmom[b, 0] + R[1, k] * angmom[b, 1] + R[2, k] * angmom[b, 2]
-        q = quat[b]
-        I = inertia[b]
-        _rotate_axis(q, pi, I, 0, 0.5 * dt)
-        _rotate_axis(q, pi, I, 1, 0.5 * dt)
-        _rotate_axis(q, pi, I, 2, dt)
-        _rotate_axis(q, pi, I, 1, 0.5 * dt)
-        _rotate_axis(q, pi, I, 0, 0.5 * dt)
-        nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-        for a in range(4):
-            q[a] /= nq
+    for b in nb.prange(pos.shape[0]):
+        _drift_body(b, pos, vel, quat, angmom, inertia, is_sphere, fixed, fixed_rot, dt, lo, hi,
+                    periodic)
 
 
 @nb.njit(cache=True, parallel=True)
 def pebble_positions(pos, quat, is_sphere, pstart, poff, ppos):
-    n = pos.shape[0]
-    for b in nb.prange(n):
-        if is_sphere[b]:
-            p = pstart[b]
-            for a in range(3):
-                ppos[p, a] = pos[b, a]
-            continue
-        R = np.empty((3, 3))
-        quat_to_matrix(quat[b], R)
-        for p in range(pstart[b], pstart[b + 1]):
-            for a in range(3):
-                ppos[p, a] = pos[b, a] + R[a, 0] * poff[p, 0] + R[a, 1] * poff[p, 1] + R[a, 2] * poff[p, 2]
+    for b in nb.prange(pos.shape[0]):
+        _pebbles_body(b, pos, quat, is_sphere, pstart, poff, ppos)
 
 
 @nb.njit(cache=True, parallel=True)
 def body_sums(pf, pt, pstart, weight, gravity, force, torque):
     """Body force = sum of pebble forces + ``weight * gravity`` (weight = true
     mass minus displaced fluid mass); torque = sum of pebble torques."""
-    n = pstart.shape[0] - 1
-    for b in nb.prange(n):
-        for a in range(3):
-            f = weight[b] * gravity[a]
-            t = 0.0
-            for p in range(pstart[b], pstart[b + 1]):
-                f += pf[p, a]
-                t += pt[p, a]
-            force[b, a] = f
-            torque[b, a] = t
+    for b in nb.prange(pstart.shape[0] - 1):
+        _sums_body(b, pf, pt, pstart, weight, gravity, force, torque)
+
+
+# -- the fused passes of one step (one parallel region each) -----------------------------
+@nb.njit(cache=True, parallel=True)
+def kick_drift(pos, vel, angmom, quat, force, torque, mass, inertia, is_sphere, fixed, fixed_rot,
+               fac, local_damping, omega, dt, lo, hi, periodic, pstart, poff, ppos):
+    """Half kick, drift, pebble positions."""
+    for b in nb.prange(pos.shape[0]):
+        _kick_body(b, vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
+                   local_damping, omega, vel, angmom)
+        _drift_body(b, pos, vel, quat, angmom, inertia, is_sphere, fixed, fixed_rot, dt, lo, hi,
+                    periodic)
+        _pebbles_body(b, pos, quat, is_sphere, pstart, poff, ppos)
+
+
+@nb.njit(cache=True, parallel=True)
+def predict(vel, angmom, quat, force, torque, mass, inertia, is_sphere, fixed, fixed_rot, fac,
+            local_damping, omega, vpred, lpred):
+    """Velocities predicted at the end of the step (for the dashpots) and the
+    angular velocity from the predicted angular momentum (into ``omega``)."""
+    for b in nb.prange(vel.shape[0]):
+        _kick_body(b, vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
+                   local_damping, omega, vpred, lpred)
+        _omega_body(b, quat, lpred, inertia, is_sphere, fixed_rot, omega)
+
+
+@nb.njit(cache=True, parallel=True)
+def sums_kick(pf, pt, pstart, weight, gravity, force, torque, vel, angmom, quat, mass, inertia,
+              is_sphere, fixed, fixed_rot, fac, local_damping, omega):
+    """Body forces from the pebbles, then the closing half kick."""
+    for b in nb.prange(vel.shape[0]):
+        _sums_body(b, pf, pt, pstart, weight, gravity, force, torque)
+        if local_damping > 0.0:
+            _omega_body(b, quat, angmom, inertia, is_sphere, fixed_rot, omega)
+        _kick_body(b, vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
+                   local_damping, omega, vel, angmom)

@@ -12,7 +12,7 @@ import numpy as np
 
 from ._contact import pair_constants, series
 from ._forces import HIST, gather, pair_forces
-from ._motion import body_sums, drag_factors, drift, kick, omega_world, pebble_positions
+from ._motion import drag_factors, kick_drift, omega_world, predict, sums_kick
 from ._neighbors import carry_history, reverse_list, verlet_list
 
 # status codes returned by advance()
@@ -22,6 +22,48 @@ BLOWUP_NONFINITE = 2
 BLOWUP_ENERGY = 3
 
 CHECK_EVERY = 32
+
+# columns of the servo table (one row per wall)
+SERVO_ON, SERVO_TARGET, SERVO_AREA, SERVO_GAIN, SERVO_VMAX = 0, 1, 2, 3, 4
+
+
+@nb.njit(cache=True)
+def servo_walls(wf, wov, pbody, kn_b, wall_n, wall_kn, wall_v, servo, measured, dt):
+    """Servo control of the walls with ``servo[w, SERVO_ON] > 0``.
+
+    The wall stress ``sigma = -(sum of grain forces on the wall) . n / A``
+    (compression positive, ``n`` the wall's inward normal) is driven to the
+    target by the wall velocity ``v n`` with ``v = G (sigma_target - sigma)``,
+    ``G = alpha A / (K dt)``, ``K`` the summed stiffness of the wall's contacts
+    (PFC's and Yade's gain), ``|v| <= vmax``; without contacts the wall advances
+    at ``vmax``.  ``measured[w]`` gets (sigma, K, n_contacts) for every wall.
+    """
+    nw = wall_n.shape[0]
+    for w in range(nw):
+        f = 0.0
+        K = 0.0
+        nc = 0
+        for p in range(wf.shape[0]):
+            if wov[p, w] > 0.0:
+                f += wf[p, w, 0] * wall_n[w, 0] + wf[p, w, 1] * wall_n[w, 1] + wf[p, w, 2] * wall_n[w, 2]
+                b = pbody[p]
+                K += kn_b[b] if wall_kn[w] <= 0.0 else series(kn_b[b], wall_kn[w])
+                nc += 1
+        area = servo[w, SERVO_AREA]
+        sigma = -f / area if area > 0.0 else 0.0
+        measured[w, 0] = sigma
+        measured[w, 1] = K
+        measured[w, 2] = nc
+        if servo[w, SERVO_ON] <= 0.0:
+            continue
+        vmax = servo[w, SERVO_VMAX]
+        if K > 0.0:
+            v = servo[w, SERVO_GAIN] * area / (K * dt) * (servo[w, SERVO_TARGET] - sigma)
+            v = min(vmax, max(-vmax, v))
+        else:
+            v = vmax
+        for a in range(3):
+            wall_v[w, a] = v * wall_n[w, a]
 
 
 @nb.njit(cache=True)
@@ -135,7 +177,11 @@ def advance(nsteps, dt, t, step, bodies, pebbles, nlist, walls, fluid, gravity,
      kn_b, ks_b, zeta_b, mu_b, mur_b, is_sphere, fixed, fixed_rot, pstart) = bodies
     ppos, prad, pbody, poff, pf, pt = pebbles
     start, nbr, hist, rstart, rk, pconst, fc, tq, ov, ref = nlist
-    wall_p, wall_n, wall_v, wall_kn, wall_mu, whist, wf, wov = walls
+    wall_p, wall_n, wall_v, wall_kn, wall_mu, whist, wf, wov, servo, measured = walls
+    any_servo = False
+    for w in range(servo.shape[0]):
+        if servo[w, SERVO_ON] > 0.0:
+            any_servo = True
     fluid_rho, fluid_mu, local_damping = fluid[0], fluid[1], fluid[2]
     box = hi - lo
     status = OK
@@ -152,13 +198,11 @@ def advance(nsteps, dt, t, step, bodies, pebbles, nlist, walls, fluid, gravity,
             drag_factors(vel, mass, inertia, is_sphere, drag_d, fluid_rho, fluid_mu, h, fac,
                          h != h_rot)
             h_rot = h
-        kick(vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
-             local_damping, omega, vel, angmom)
-        drift(pos, vel, quat, angmom, inertia, is_sphere, fixed, fixed_rot, dt, lo, hi, periodic)
+        kick_drift(pos, vel, angmom, quat, force, torque, mass, inertia, is_sphere, fixed,
+                   fixed_rot, fac, local_damping, omega, dt, lo, hi, periodic, pstart, poff, ppos)
         for w in range(wall_p.shape[0]):
             for a in range(3):
                 wall_p[w, a] += wall_v[w, a] * dt
-        pebble_positions(pos, quat, is_sphere, pstart, poff, ppos)
         rebuilt = False
         if 4.0 * _max_disp2(ppos, ref, box, periodic) > skin * skin:
             start, nbr, hist, rstart, rk = build_list(ppos, prad, pbody, lo, hi, periodic, skin,
@@ -171,19 +215,17 @@ def advance(nsteps, dt, t, step, bodies, pebbles, nlist, walls, fluid, gravity,
             ref = ppos.copy()
             rebuilt = True
         # velocities predicted at the end of the step, for the dashpots
-        kick(vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
-             local_damping, omega, vpred, lpred)
-        omega_world(quat, lpred, inertia, is_sphere, fixed_rot, omega)
+        predict(vel, angmom, quat, force, torque, mass, inertia, is_sphere, fixed, fixed_rot, fac,
+                local_damping, omega, vpred, lpred)
         pair_forces(ppos, prad, pbody, pos, vpred, omega, is_sphere, pconst, start, nbr, hist, fc, tq, ov,
                     box, periodic, dt)
         gather(ppos, prad, pbody, pos, vpred, omega, mass, kn_b, ks_b, zeta_b, mu_b, mur_b,
                start, rstart, rk, fc, tq, ov, wall_p, wall_n, wall_v, wall_kn, wall_mu,
                whist, wf, wov, box, periodic, dt, pf, pt)
-        body_sums(pf, pt, pstart, weight, gravity, force, torque)
-        if local_damping > 0.0:
-            omega_world(quat, angmom, inertia, is_sphere, fixed_rot, omega)
-        kick(vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
-             local_damping, omega, vel, angmom)
+        sums_kick(pf, pt, pstart, weight, gravity, force, torque, vel, angmom, quat, mass, inertia,
+                  is_sphere, fixed, fixed_rot, fac, local_damping, omega)
+        if any_servo:
+            servo_walls(wf, wov, pbody, kn_b, wall_n, wall_kn, wall_v, servo, measured, dt)
         t += dt
         step += 1
         if rebuilt or step % CHECK_EVERY == 0:
@@ -197,7 +239,7 @@ def advance(nsteps, dt, t, step, bodies, pebbles, nlist, walls, fluid, gravity,
                     info = ke
             if status != OK:
                 break
-        if rebuilt and auto_dt:
+        if auto_dt and (rebuilt or step % CHECK_EVERY == 0):
             dt = safety * critical_dt(pbody, prad, pstart, mass, inertia, is_sphere, fixed_rot,
                                       bradius, kn_b, ks_b, start, nbr, ov, wov, wall_kn)
     omega_world(quat, angmom, inertia, is_sphere, fixed_rot, omega)

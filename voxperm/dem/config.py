@@ -27,7 +27,7 @@ and in :data:`DEFAULT_TOML`.  Every key is optional::
     viscosity = 1.0e-3
 
     [integration]
-    safety = 0.5              # dt = safety * sqrt(m / k)
+    safety = 0.6              # dt = safety * sqrt(m / k); beds diverge above ~0.9
     density_scaling = 3000    # inertial mass x 3000 (grain Stokes number ~0.3 < 1)
     local_damping = 0.0
     gravity = 9.81
@@ -83,7 +83,7 @@ class PackConfig:
     release_fraction: float = 0.35
     material: Material = field(default_factory=lambda: Material(kn=0.03))
     fluid: Fluid | None = field(default_factory=Fluid)
-    safety: float = 0.5
+    safety: float = 0.6
     density_scaling: float = 3000.0
     local_damping: float = 0.0
     gravity: float = 9.81

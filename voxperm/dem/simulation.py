@@ -43,7 +43,11 @@ class Walls:
     """Planar walls: a point, an inward unit normal, a velocity each.
 
     ``kn`` <= 0 means rigid (the contact takes the particle's stiffness alone);
-    ``friction`` < 0 means the particle's friction.
+    ``friction`` < 0 means the particle's friction.  ``servo`` (W, 5) holds
+    per wall: on (0/1), target stress (Pa), area (m^2), gain factor alpha,
+    maximum speed (m/s) - see :func:`voxperm.dem.servo.set_servo`;
+    ``measured`` (W, 3) is filled by the engine: stress (Pa), summed contact
+    stiffness (N/m), number of contacts.
     """
 
     point: np.ndarray
@@ -52,6 +56,8 @@ class Walls:
     kn: np.ndarray = None
     friction: np.ndarray = None
     names: list = field(default_factory=list)
+    servo: np.ndarray = None
+    measured: np.ndarray = None
 
     def __post_init__(self):
         self.point = np.asarray(self.point, float).reshape(-1, 3).copy()
@@ -65,6 +71,10 @@ class Walls:
             np.asarray(self.friction, float).reshape(w).copy()
         if not self.names:
             self.names = [f"wall{i}" for i in range(w)]
+        self.servo = np.zeros((w, 5)) if self.servo is None else \
+            np.asarray(self.servo, float).reshape(w, 5).copy()
+        self.measured = np.zeros((w, 3)) if self.measured is None else \
+            np.asarray(self.measured, float).reshape(w, 3).copy()
 
     def __len__(self):
         return len(self.point)
@@ -115,7 +125,8 @@ class Settings:
         grows by its square root, terminal velocities are unchanged, the drag
         relaxation time and the grains' Stokes number grow by it.
     dt : fixed time step (s); None = automatic ``safety * sqrt(m/k)``, re-checked
-        at every neighbour-list rebuild (see :mod:`voxperm.dem.timestep`).
+        at every neighbour-list rebuild and every 32 steps (see
+        :mod:`voxperm.dem.timestep`).
     safety : safety factor of the automatic step.
     skin : Verlet skin as a fraction of the smallest pebble diameter.
     max_overlap : blow-up bound on overlap / smaller pebble radius.
@@ -241,7 +252,8 @@ class Simulation:
 
     def _walls(self):
         W = self.walls
-        return (W.point, W.normal, W.velocity, W.kn, W.friction, self.whist, self.wf, self.wov)
+        return (W.point, W.normal, W.velocity, W.kn, W.friction, self.whist, self.wf, self.wov,
+                W.servo, W.measured)
 
     def _fluid(self):
         fl = self.settings.fluid
@@ -420,6 +432,7 @@ class Simulation:
         names = ("start", "nbr", "hist", "rstart", "rk", "pconst", "fc", "tq", "ov", "ref")
         d.update({f"nl_{k}": v.copy() for k, v in zip(names, self.nlist)})
         d.update(wall_point=self.walls.point.copy(), wall_velocity=self.walls.velocity.copy(),
+                 wall_servo=self.walls.servo.copy(), wall_measured=self.walls.measured.copy(),
                  t=self.t, step=self.step, dt=self.dt)
         return d
 
@@ -431,4 +444,7 @@ class Simulation:
         self.nlist = tuple(np.array(d[f"nl_{k}"]) for k in names)
         self.walls.point[...] = d["wall_point"]
         self.walls.velocity[...] = d["wall_velocity"]
+        if "wall_servo" in d:
+            self.walls.servo[...] = d["wall_servo"]
+            self.walls.measured[...] = d["wall_measured"]
         self.t, self.step, self.dt = float(d["t"]), int(d["step"]), float(d["dt"])

@@ -9,7 +9,7 @@ without contacts counts one contact with a rigid wall, so free-falling grains
 cannot get a step they would overshoot on landing.  The step used is
 ``safety * critical`` (``Settings.safety``, default 0.5: velocity Verlet is
 stable up to about 1.4 times this bound for equal masses, less with damping).
-The engine recomputes it at every neighbour-list rebuild, so it shrinks as
+The engine recomputes it at every neighbour-list rebuild and every 32 steps, so it shrinks as
 contacts accumulate (a settled bed with ~6 contacts per grain runs ~2.5 times
 smaller steps than a dilute cloud) and a stiffer material gets a proportionally
 smaller step (``dt ~ kn^-1/2``).

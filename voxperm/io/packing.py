@@ -13,7 +13,7 @@ stage ``/stages/003``)::
             rolling_friction, restitution, pebble_start (N+1)
     pebbles/ offset (M,3) body frame, radius (M)
     box     attrs lo, hi (m), periodic (3 bools)
-    walls/  point, normal, velocity, kn, friction (attr names)
+    walls/  point, normal, velocity, kn, friction, servo, measured (attr names)
     log     JSON text: one record per logged interval
     state/  (checkpoints only) every evolving engine array, so a run resumes
             bit for bit
@@ -98,7 +98,7 @@ def write_packing_group(g, assembly, lo, hi, periodic, walls=None, config=None, 
     bx.attrs["periodic"] = np.asarray(periodic, bool)
     if walls is not None:
         w = g.create_group("walls")
-        for name in ("point", "normal", "velocity", "kn", "friction"):
+        for name in ("point", "normal", "velocity", "kn", "friction", "servo", "measured"):
             w.create_dataset(name, data=np.asarray(getattr(walls, name), float))
         w.attrs["names"] = json.dumps(list(walls.names))
     g.attrs["log"] = json.dumps(log or [], default=float)
@@ -128,7 +128,9 @@ def read_packing_group(g, source="") -> Packing:
         if "walls" in g:
             w = g["walls"]
             walls = Walls(w["point"][()], w["normal"][()], w["velocity"][()], w["kn"][()],
-                          w["friction"][()], names=json.loads(w.attrs["names"]))
+                          w["friction"][()], names=json.loads(w.attrs["names"]),
+                          servo=w["servo"][()] if "servo" in w else None,
+                          measured=w["measured"][()] if "measured" in w else None)
         state = None
         if "state" in g:
             state = {k: g["state"][k][()] for k in g["state"]}

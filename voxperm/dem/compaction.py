@@ -1,0 +1,347 @@
+"""Staged compaction of a settled bed by a servo-controlled top wall.
+
+Procedure (:func:`compact`):
+
+1. The packing's grains get the loading stiffness (``kn = pi E r`` from
+   ``youngs_modulus``, quartz-like by default) by a ramp: the stiffness grows a
+   decade at a time, each followed by relaxation, so the overlaps left by the
+   soft pluviation contacts shrink without an explosion.  The bed is dry from
+   here on (drag does not matter at these loads); local damping makes the
+   loading quasi-static.
+2. A top wall is placed just above the bed and servo-controlled
+   (:mod:`voxperm.dem.servo`); lateral walls stay fixed (oedometric), or are
+   servo-controlled to the same stress (``lateral="servo"``, isotropic).
+3. For every target stress in order, the run continues until the wall stress
+   is within ``tolerance`` of the target and the unbalanced-force ratio is
+   below ``unbalanced_ratio`` at two consecutive checks; then the stage's
+   state and measures are appended to the stage file.  Stage 0 MPa is the bed
+   after the stiffness ramp with the wall just touching.
+
+Every stage group keeps the full engine state, so an interrupted run resumes
+after its last finished stage and ends bit for bit where an uninterrupted one
+does.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from .fabric import fabric_summary, love_weber_stress
+from .measure import interior_box, periodic_images, porosity_in_box, porosity_profile
+from .servo import add_top_wall, set_servo
+from .simulation import Settings, Simulation
+
+__all__ = ["CompactionConfig", "compact", "prepare", "run_stage", "stage_record", "parse_stresses"]
+
+
+@dataclass(frozen=True)
+class CompactionConfig:
+    """Options of a staged compaction (recorded in the stage file)."""
+
+    stresses_mpa: tuple = tuple(float(s) for s in range(17))
+    youngs_modulus: float = 7.0e10
+    local_damping: float = 0.7
+    density_scaling: float = 1.0
+    safety: float = 0.5
+    tolerance: float = 0.01
+    unbalanced_ratio: float = 0.01
+    check_interval: int = 500
+    max_steps_per_stage: int = 400_000
+    gain: float = 0.5
+    vmax_per_step: float = 1e-4        # wall speed cap, mean radii per step
+    lateral: str = "fixed"
+    ramp_steps: int = 2000             # relaxation steps per stiffness decade
+
+    def __post_init__(self):
+        s = np.asarray(self.stresses_mpa, float)
+        if len(s) == 0 or np.any(s < 0) or np.any(np.diff(s) <= 0):
+            raise ValueError("stresses must be non-negative and increasing, e.g. 0:16:1")
+        if self.lateral not in ("fixed", "servo"):
+            raise ValueError("lateral must be 'fixed' (oedometric) or 'servo' (isotropic)")
+        if not 0 < self.tolerance < 1:
+            raise ValueError("tolerance must be in (0, 1)")
+
+    def to_dict(self):
+        d = asdict(self)
+        d["stresses_mpa"] = list(self.stresses_mpa)
+        return d
+
+
+def parse_stresses(text: str):
+    """``"0:16:1"`` (start:stop:step, stop included) or ``"0,1,2,5"`` -> tuple of MPa."""
+    text = str(text).strip()
+    try:
+        if ":" in text:
+            parts = [float(x) for x in text.split(":")]
+            if len(parts) == 2:
+                parts.append(1.0)
+            a, b, st = parts
+            if st <= 0:
+                raise ValueError
+            n = int(np.floor((b - a) / st + 1e-9)) + 1
+            return tuple(float(a + i * st) for i in range(n))
+        return tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"cannot read stresses {text!r}: use start:stop:step (MPa) or a list "
+                         "like 0,1,2") from None
+
+
+def _top(sim):
+    return sim.walls.index("z+")
+
+
+def _bed_top(sim):
+    return float(np.max(sim.ppos[:, 2] + sim.prad))
+
+
+def _build(pk, cfg: CompactionConfig, walls):
+    settings = Settings(gravity=(0.0, 0.0, -9.81), fluid=None, local_damping=cfg.local_damping,
+                        density_scaling=cfg.density_scaling, safety=cfg.safety)
+    return Simulation(pk.assembly, walls, lo=pk.lo, hi=pk.hi, periodic=pk.periodic,
+                      settings=settings)
+
+
+def _settle(sim, steps, chunk=500):
+    done = 0
+    while done < steps:
+        n = min(chunk, steps - done)
+        sim.run(n)
+        done += n
+
+
+def prepare(pk, cfg: CompactionConfig, progress=None):
+    """Simulation ready for loading: loading stiffness (ramped), top wall.
+
+    ``pk`` is a :class:`voxperm.io.packing.Packing`.  Returns the simulation.
+    """
+    asm = pk.assembly
+    req = (6.0 * asm.volume / np.pi) ** (1.0 / 3.0) / 2.0
+    kn_target = np.pi * cfg.youngs_modulus * req
+    ratio = np.where(asm.kn > 0, asm.ks / asm.kn, 1.0)
+    walls = pk.walls
+    z_top = _bed_top_asm(asm) + 0.25 * float(np.mean(asm.pebble_radius))
+    walls = add_top_wall(walls, z_top)
+    sim = _build(pk, cfg, walls)
+    # stiffness ramp, a decade at a time
+    k0 = sim.kn.copy()
+    decades = max(0.0, float(np.log10(np.max(kn_target / k0))))
+    nsteps = int(np.ceil(decades))
+    for i in range(1, nsteps + 1):
+        f = min(1.0, i / decades) if decades > 0 else 1.0
+        kn = k0 * (kn_target / k0) ** f
+        _set_stiffness(sim, kn, ratio)
+        _settle(sim, cfg.ramp_steps)
+        if progress is not None:
+            progress(f"stiffness ramp {i}/{nsteps}: kn = {kn.mean():.3g} N/m")
+    if nsteps == 0:
+        _set_stiffness(sim, kn_target, ratio)
+    # the top wall just above the (slightly expanded) bed
+    w = _top(sim)
+    sim.walls.point[w, 2] = _bed_top(sim) + 0.05 * float(np.mean(sim.prad))
+    return sim
+
+
+def _bed_top_asm(asm):
+    xyzr = asm.spheres_xyzr()
+    return float(np.max(xyzr[:, 2] + xyzr[:, 3]))
+
+
+def _set_stiffness(sim, kn, ratio):
+    """New per-body stiffness (and the pair constants that depend on it)."""
+    from ._contact import pair_constants
+    sim.kn[:] = kn
+    sim.ks[:] = kn * ratio
+    start, nbr, hist, rstart, rk, pconst, fc, tq, ov, ref = sim.nlist
+    pconst = pair_constants(sim.pbody, sim.prad, nbr, start, sim.mass, sim.kn, sim.ks, sim.zeta,
+                            sim.mu, sim.mur)
+    sim.nlist = (start, nbr, hist, rstart, rk, pconst, fc, tq, ov, ref)
+    sim.dt = sim.critical_dt()
+
+
+def _porosity(sim):
+    xyzr = np.column_stack([sim.ppos, sim.prad])
+    lo = sim.lo.copy()
+    hi = sim.hi.copy()
+    W = sim.walls
+    lo[2] = W.point[W.index("z-"), 2]
+    hi[2] = W.point[_top(sim), 2]
+    for a, ax in enumerate("xy"):
+        if f"{ax}-" in W.names:
+            lo[a] = W.point[W.index(f"{ax}-"), a]
+            hi[a] = W.point[W.index(f"{ax}+"), a]
+    if sim.periodic.any():
+        wr = xyzr.copy()
+        for a in range(3):
+            if sim.periodic[a]:
+                wr[:, a] = sim.lo[a] + (wr[:, a] - sim.lo[a]) % (sim.hi[a] - sim.lo[a])
+        xyzr = periodic_images(wr, sim.lo, sim.hi, sim.periodic)
+    margin = 4.0 * float(np.max(sim.prad))
+    per = tuple(sim.periodic)
+    blo, bhi = interior_box(lo, hi, hi[2], margin, per)
+    total_blo, total_bhi = interior_box(lo, hi, hi[2], 0.0, per)
+    return (porosity_in_box(xyzr, blo, bhi), porosity_in_box(xyzr, total_blo, total_bhi),
+            porosity_profile(xyzr, lo, hi, bins=25))
+
+
+def stage_record(sim, target_mpa, steps, seconds):
+    """Measures of the current state as a stage record (plain numbers)."""
+    w = _top(sim)
+    lw = love_weber_stress(sim)
+    phi, phi_all, (zc, prof) = _porosity(sim)
+    fab = fabric_summary(sim)
+    pc = sim.pair_contacts()
+    ovr = pc["overlap"] / np.minimum(sim.prad[pc["i"]], sim.prad[pc["j"]]) if len(pc["i"]) else np.zeros(1)
+    return dict(
+        stress_mpa=float(target_mpa), wall_stress_mpa=float(sim.walls.measured[w, 0] / 1e6),
+        love_weber_zz_mpa=float(lw[2, 2] / 1e6),
+        love_weber_mpa=(lw / 1e6).tolist(),
+        lateral_wall_stress_mpa={n: float(sim.walls.measured[k, 0] / 1e6)
+                                 for k, n in enumerate(sim.walls.names) if n[0] in "xy"},
+        porosity=phi, porosity_whole_box=phi_all,
+        porosity_profile={"z_m": zc.tolist(), "porosity": prof.tolist()},
+        wall_z_m=float(sim.walls.point[w, 2]), unbalanced_ratio=float(sim.unbalanced_force_ratio()),
+        coordination_number=fab["coordination_number"],
+        mean_inclination_deg=fab["mean_inclination_deg"], fabric=fab,
+        mean_overlap_ratio=float(ovr.mean()), max_overlap_ratio=float(ovr.max()),
+        kn_mean=float(sim.kn.mean()), steps=int(steps), seconds=float(seconds),
+        simulated_time_s=float(sim.t), dt_s=float(sim.dt))
+
+
+def run_stage(sim, target_mpa, cfg: CompactionConfig):
+    """Load to ``target_mpa`` and hold until equilibrium.  Returns
+    ``(steps, converged)``."""
+    w = _top(sim)
+    vmax = cfg.vmax_per_step * float(np.mean(sim.prad)) / sim.dt
+    target = target_mpa * 1e6
+    set_servo(sim, w, target, cfg.gain, vmax)
+    if cfg.lateral == "servo":
+        for k, n in enumerate(sim.walls.names):
+            if n[0] in "xy":
+                set_servo(sim, k, target, cfg.gain, vmax)
+    steps = 0
+    ok = 0
+    while steps < cfg.max_steps_per_stage:
+        sim.run(cfg.check_interval)
+        steps += cfg.check_interval
+        sig = sim.walls.measured[w, 0]
+        good = abs(sig - target) <= cfg.tolerance * max(target, 1.0) and \
+            sim.unbalanced_force_ratio() <= cfg.unbalanced_ratio
+        ok = ok + 1 if good else 0
+        if ok >= 2:
+            return steps, True
+    return steps, False
+
+
+def _write_stage(path, pk, cfg, sim, rec, index, source):
+    """Append stage ``index`` to the stage file (copy, add, rename)."""
+    import h5py
+
+    from ..io.images import atomic_path
+    from ..io.packing import write_packing_group
+
+    tmp = atomic_path(path)
+    try:
+        if os.path.exists(path):
+            shutil.copyfile(path, tmp)
+        with h5py.File(tmp, "a") as f:
+            f.attrs["format"] = "voxperm-stages"
+            f.attrs["compaction"] = json.dumps(cfg.to_dict())
+            f.attrs["source"] = str(source)
+            f.attrs["source_config"] = json.dumps(pk.config)
+            st = f.require_group("stages")
+            name = f"{index:03d}"
+            if name in st:
+                del st[name]
+            g = st.create_group(name)
+            write_packing_group(g, sim.assembly, sim.lo, sim.hi, sim.periodic, sim.walls,
+                                pk.config, rec, [], sim.state(), pk.attrs.get("seed"))
+            for k in ("stress_mpa", "wall_stress_mpa", "porosity", "coordination_number", "steps",
+                      "seconds", "wall_z_m"):
+                g.attrs[k] = rec[k]
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _finished_stages(path, cfg):
+    import h5py
+    if not os.path.exists(path):
+        return []
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != "voxperm-stages":
+            raise ValueError(f"{path}: not a voxperm stage file; choose another --out")
+        old = json.loads(f.attrs.get("compaction", "{}"))
+        mine = cfg.to_dict()
+        keep = lambda d: {k: v for k, v in d.items() if k not in ("stresses_mpa", "max_steps_per_stage")}  # noqa
+        if keep(old) != keep(mine):
+            raise ValueError(f"{path}: made with other compaction options; use the same options "
+                             "or another --out")
+        if "stages" not in f:
+            return []
+        return [json.loads(f["stages"][n].attrs["stats"]) for n in sorted(f["stages"])]
+
+
+def compact(packing, cfg: CompactionConfig, out, resume=False, progress=True, on_stage=None):
+    """Run the staged loading of ``packing`` (a path or a Packing) into the
+    stage file ``out``.  Returns the list of stage records."""
+    from ..io.packing import Packing, read_packing, read_packing_group
+
+    pk = packing if isinstance(packing, Packing) else read_packing(packing)
+    source = getattr(pk, "source", str(packing))
+    say = None
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(cfg.stresses_mpa), unit="stage", desc="compaction")
+        say = bar.set_postfix_str
+    done = _finished_stages(out, cfg) if resume else []
+    if not resume and os.path.exists(out):
+        os.unlink(out)
+    records = list(done)
+    try:
+        if done:
+            import h5py
+            with h5py.File(out, "r") as f:
+                last = sorted(f["stages"])[-1]
+                spk = read_packing_group(f["stages"][last], f"{out}:{last}")
+            walls = spk.walls
+            sim = _build(replace(spk, assembly=spk.assembly), cfg, walls)
+            sim.set_state(spk.state)
+            if bar is not None:
+                bar.update(len(done))
+        else:
+            t0 = time.perf_counter()
+            sim = prepare(pk, cfg, say)
+            rec = stage_record(sim, 0.0, sim.step, time.perf_counter() - t0)
+            if cfg.stresses_mpa[0] == 0.0:
+                records.append(rec)
+                _write_stage(out, pk, cfg, sim, rec, 0, source)
+                if bar is not None:
+                    bar.update(1)
+                if on_stage is not None:
+                    on_stage(rec)
+        for i, s in enumerate(cfg.stresses_mpa):
+            if i < len(records) or s == 0.0:
+                continue
+            t0 = time.perf_counter()
+            steps, ok = run_stage(sim, s, cfg)
+            rec = stage_record(sim, s, steps, time.perf_counter() - t0)
+            rec["converged"] = ok
+            records.append(rec)
+            _write_stage(out, pk, cfg, sim, rec, i, source)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix_str(f"{s:g} MPa: wall {rec['wall_stress_mpa']:.3f} MPa, "
+                                    f"porosity {rec['porosity']:.4f}")
+            if on_stage is not None:
+                on_stage(rec)
+    finally:
+        if bar is not None:
+            bar.close()
+    return records

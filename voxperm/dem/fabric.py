@@ -1,0 +1,145 @@
+"""Stress and fabric of a granular assembly.
+
+* :func:`love_weber_stress` -- average stress tensor ``sigma_ij = -(1/V) sum_c f_i l_j``
+  over all contacts of all bodies (``f`` the contact force on the body, ``l`` from
+  the body's centre to the contact point; compression positive).
+* :func:`inclinations` -- for every non-spherical grain the inclination of its long
+  axis *a* to the horizontal plane, and of its plate (the a-b plane) to the
+  horizontal, i.e. of its short axis *c* to the vertical (degrees, 0..90).
+  For isotropic orientations the mean of either is pi/2 - 1 rad = 32.7 deg.
+* :func:`orientation_fabric` -- ``<u u^T>`` of long or short axes (trace 1; 1/3 I
+  when isotropic); :func:`contact_fabric` the same for contact normals.
+* :func:`fabric_summary` -- all of these per grain class, as plain numbers.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .particles import quat_to_matrix
+
+__all__ = ["love_weber_stress", "inclinations", "orientation_fabric", "contact_fabric",
+           "fabric_summary", "ISOTROPIC_MEAN_INCLINATION_DEG", "box_volume"]
+
+ISOTROPIC_MEAN_INCLINATION_DEG = float(np.degrees(np.pi / 2 - 1))
+ELONGATED = 2.0 / 3.0     # Zingg limits: b/a < 2/3 elongated, c/b < 2/3 flat
+
+
+def _wrap(d, box, periodic):
+    for a in range(3):
+        if periodic[a]:
+            d[:, a] -= box[a] * np.rint(d[:, a] / box[a])
+    return d
+
+
+def box_volume(sim) -> float:
+    """Volume enclosed by the box walls (periodic axes: the period)."""
+    lo = sim.lo.copy()
+    hi = sim.hi.copy()
+    W = sim.walls
+    for w in range(len(W)):
+        n = W.normal[w]
+        a = int(np.argmax(np.abs(n)))
+        if abs(abs(n[a]) - 1.0) > 1e-12:
+            continue
+        if n[a] > 0:
+            lo[a] = W.point[w, a]
+        else:
+            hi[a] = W.point[w, a]
+    return float(np.prod(hi - lo))
+
+
+def love_weber_stress(sim, volume=None) -> np.ndarray:
+    """Average stress tensor (Pa, compression positive) of a :class:`Simulation`.
+
+    Sums over pebble-pebble and pebble-wall contacts, each force with its lever
+    from the centre of the body it acts on.  ``volume`` defaults to the volume
+    enclosed by the walls (:func:`box_volume`).
+    """
+    V = box_volume(sim) if volume is None else float(volume)
+    box = sim.hi - sim.lo
+    pc = sim.pair_contacts()
+    s = np.zeros((3, 3))
+    if len(pc["i"]):
+        f = pc["force"]
+        li = _wrap(pc["point"] - sim.pos[pc["bi"]], box, sim.periodic)
+        lj = _wrap(pc["point"] - sim.pos[pc["bj"]], box, sim.periodic)
+        s += f.T @ li - f.T @ lj
+    wc = sim.wall_contacts()
+    if len(wc["pebble"]):
+        n = sim.walls.normal[wc["wall"]]
+        p = sim.ppos[wc["pebble"]]
+        r = sim.prad[wc["pebble"]]
+        point = p - (r - 0.5 * wc["overlap"])[:, None] * n
+        l = _wrap(point - sim.pos[wc["body"]], box, sim.periodic)
+        s += wc["force"].T @ l
+    s = -s / V
+    return 0.5 * (s + s.T)
+
+
+def _axes(quaternion):
+    R = quat_to_matrix(quaternion)
+    return R[:, :, 0], R[:, :, 2]          # long axis a, short axis c (space frame)
+
+
+def inclinations(assembly, vertical=2):
+    """Per body: (long-axis inclination to the horizontal, plate inclination to
+    the horizontal), degrees; NaN for spheres."""
+    a, c = _axes(assembly.quaternion)
+    long_inc = np.degrees(np.arcsin(np.clip(np.abs(a[:, vertical]), 0.0, 1.0)))
+    plate_inc = np.degrees(np.arccos(np.clip(np.abs(c[:, vertical]), 0.0, 1.0)))
+    sph = np.asarray(assembly.is_sphere, bool)
+    long_inc[sph] = np.nan
+    plate_inc[sph] = np.nan
+    return long_inc, plate_inc
+
+
+def orientation_fabric(vectors) -> np.ndarray:
+    """``<u u^T>`` of unit vectors (3 x 3, trace 1)."""
+    u = np.asarray(vectors, float)
+    if len(u) == 0:
+        return np.full((3, 3), np.nan)
+    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    return u.T @ u / len(u)
+
+
+def contact_fabric(sim) -> np.ndarray:
+    """Fabric tensor of the normals of the body-body contacts."""
+    return orientation_fabric(sim.pair_contacts()["normal"])
+
+
+def fabric_summary(sim, bins=np.arange(0.0, 91.0, 5.0)) -> dict:
+    """Per class: counts, mean inclinations and histograms, orientation fabric
+    of long and short axes; overall: contact fabric, coordination number.
+
+    ``mean_inclination_deg`` of a class is the one the paper plots: the plate
+    inclination for flat classes (most grains c/b < 2/3), the long-axis
+    inclination for the others; absent for spheres.
+    """
+    asm = sim.assembly
+    li, pi_ = inclinations(asm)
+    sa = asm.semi_axes
+    flat = sa[:, 2] / sa[:, 1] < ELONGATED
+    out = {"classes": {}, "mean_inclination_deg": {}}
+    a_axes, c_axes = _axes(asm.quaternion)
+    for k, name in enumerate(asm.class_names):
+        sel = (asm.shape_class == k)
+        if not sel.any():
+            continue
+        rec = {"count": int(sel.sum())}
+        ns = sel & ~asm.is_sphere
+        if ns.any():
+            rec["mean_long_axis_inclination_deg"] = float(np.nanmean(li[ns]))
+            rec["mean_plate_inclination_deg"] = float(np.nanmean(pi_[ns]))
+            rec["long_axis_histogram"] = np.histogram(li[ns], bins)[0].tolist()
+            rec["plate_histogram"] = np.histogram(pi_[ns], bins)[0].tolist()
+            rec["long_axis_fabric"] = orientation_fabric(a_axes[ns]).tolist()
+            rec["short_axis_fabric"] = orientation_fabric(c_axes[ns]).tolist()
+            is_flat = flat[ns].mean() > 0.5
+            rec["measure"] = "plate" if is_flat else "long_axis"
+            out["mean_inclination_deg"][name] = rec["mean_plate_inclination_deg"] if is_flat \
+                else rec["mean_long_axis_inclination_deg"]
+        out["classes"][name] = rec
+    out["histogram_bins_deg"] = list(map(float, bins))
+    out["contact_fabric"] = contact_fabric(sim).tolist()
+    out["coordination_number"] = float(sim.coordination_number())
+    return out

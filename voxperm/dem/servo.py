@@ -1,0 +1,76 @@
+"""Servo-controlled walls (the control law itself is in ``_stepper.servo_walls``).
+
+A wall with its servo on moves along its inward normal at
+``v = G (sigma_target - sigma)``, ``G = alpha A / (K dt)``, ``K`` the summed
+stiffness of its contacts, capped at ``vmax`` - the gain PFC and Yade use:
+in one step the wall corrects the fraction ``alpha`` of the stress error it
+would if the grains touching it were held still.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._stepper import SERVO_AREA, SERVO_GAIN, SERVO_ON, SERVO_TARGET, SERVO_VMAX
+
+__all__ = ["set_servo", "wall_area", "wall_stress", "add_top_wall"]
+
+
+def wall_area(sim, w) -> float:
+    """Area of wall ``w`` of a box: the product of the box extents (walls or
+    periods) across its normal."""
+    n = np.abs(sim.walls.normal[w])
+    a = int(np.argmax(n))
+    lo = sim.lo.copy()
+    hi = sim.hi.copy()
+    W = sim.walls
+    for k in range(len(W)):
+        nk = W.normal[k]
+        ak = int(np.argmax(np.abs(nk)))
+        if ak == a or abs(abs(nk[ak]) - 1) > 1e-12:
+            continue
+        if nk[ak] > 0:
+            lo[ak] = W.point[k, ak]
+        else:
+            hi[ak] = W.point[k, ak]
+    ext = hi - lo
+    return float(np.prod([ext[b] for b in range(3) if b != a]))
+
+
+def set_servo(sim, wall, target_pa, alpha=0.5, vmax=None, on=True):
+    """Drive wall ``wall`` (index or name) to ``target_pa``.
+
+    ``vmax`` defaults to 1e-4 mean pebble radii per time step.
+    """
+    w = sim.walls.index(wall) if isinstance(wall, str) else int(wall)
+    if not target_pa >= 0:
+        raise ValueError(f"target stress must be >= 0, got {target_pa}")
+    if vmax is None:
+        vmax = 1e-4 * float(np.mean(sim.prad)) / sim.dt
+    S = sim.walls.servo
+    S[w, SERVO_ON] = 1.0 if on else 0.0
+    S[w, SERVO_TARGET] = float(target_pa)
+    S[w, SERVO_AREA] = wall_area(sim, w)
+    S[w, SERVO_GAIN] = float(alpha)
+    S[w, SERVO_VMAX] = float(vmax)
+    if not on:
+        sim.walls.velocity[w] = 0.0
+    return w
+
+
+def wall_stress(sim, wall) -> float:
+    """Stress on a wall (Pa, compression positive) from the last step."""
+    w = sim.walls.index(wall) if isinstance(wall, str) else int(wall)
+    f = sim.wf[:, w].sum(axis=0) @ sim.walls.normal[w]
+    return float(-f / wall_area(sim, w))
+
+
+def add_top_wall(walls, z, name="z+"):
+    """A copy of ``walls`` with a horizontal wall at height ``z`` facing down."""
+    from .simulation import Walls
+    if name in walls.names:
+        raise ValueError(f"there is already a wall {name!r}")
+    return Walls(np.vstack([walls.point, [[0.0, 0.0, z]]]), np.vstack([walls.normal, [[0, 0, -1.0]]]),
+                 np.vstack([walls.velocity, np.zeros((1, 3))]), np.append(walls.kn, 0.0),
+                 np.append(walls.friction, -1.0), names=list(walls.names) + [name],
+                 servo=np.vstack([walls.servo, np.zeros((1, 5))]),
+                 measured=np.vstack([walls.measured, np.zeros((1, 3))]))
