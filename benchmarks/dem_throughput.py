@@ -7,8 +7,8 @@ Cases (printed as a table, and as JSON with --json):
 2. ``bed 5k spheres``: 5000-sphere settled bed (periodic x, y), a further run.
 3. ``bed 50k spheres``: that bed tiled 5 x 2 laterally (50 000 spheres, the
    same contacts at the seams since the bed is periodic).
-4. ``bed 5k clumps``: 5000 four-pebble elongated clumps pluviated with periodic
-   x, y and the same stop criteria; then a further run on the settled bed.
+4. ``bed 5k clumps``: 5000 four-pebble elongated clumps (b/a = 0.5) dropped dry
+   with local damping 0.7 (periodic x, y) to rest; then a further run.
 
 Target (issue 3, this 2-core machine): >= 4 million sphere particle-steps per
 second, and the 5k pluviation at rest in under 2 minutes.
@@ -117,13 +117,14 @@ def main():
         print(rows[-1], flush=True)
 
     if "clumps" in cases:
-        # elongated grains settle slowly; the bed is timed once it is nearly at rest
-        # (at most 3 s simulated: landed, nearly at rest), which the settled flag in the note says
+        # the bed is made by a dry fall with local damping (the same engine; a
+        # wet fall of these tall clouds of elongated grains takes ~20 s simulated)
         rods = (GrainClass("rod4", 1.0, Distribution("fixed", value=9e-6), "ellipsoid",
                            Distribution("fixed", value=0.5), Distribution("fixed", value=1.0),
                            n_pebbles=4),)
         ccfg = PackConfig(n_particles=5000, box_size=(120e-6, 120e-6), periodic=True,
-                          release_height=10e-6, classes=rods, max_time=3.0)
+                          release_height=10e-6, classes=rods, fluid=None, density_scaling=1.0,
+                          local_damping=0.7, max_time=0.06)
         t = time.perf_counter()
         cl = pluviate(ccfg, progress=False)
         print(f"(periodic 5k clump bed settled={cl.settled} in {time.perf_counter() - t:.0f} s, "

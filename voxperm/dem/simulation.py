@@ -336,7 +336,7 @@ class Simulation:
         a = self._asm
         kw = {k: getattr(a, k) for k in a.__dataclass_fields__}
         kw.update(position=self.pos.copy(), quaternion=self.quat.copy(), velocity=self.vel.copy(),
-                  angular_velocity=self.angular_velocity())
+                  angular_velocity=self.angular_velocity(), kn=self.kn.copy(), ks=self.ks.copy())
         return Assembly(**kw)
 
     def pair_contacts(self):
