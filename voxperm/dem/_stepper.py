@@ -25,6 +25,7 @@ CHECK_EVERY = 32
 
 # columns of the servo table (one row per wall)
 SERVO_ON, SERVO_TARGET, SERVO_AREA, SERVO_GAIN, SERVO_VMAX = 0, 1, 2, 3, 4
+SERVO_INTEGRAL_STEPS = 50.0
 
 
 @nb.njit(cache=True)
@@ -33,10 +34,17 @@ def servo_walls(wf, wov, pbody, kn_b, wall_n, wall_kn, wall_v, servo, measured, 
 
     The wall stress ``sigma = -(sum of grain forces on the wall) . n / A``
     (compression positive, ``n`` the wall's inward normal) is driven to the
-    target by the wall velocity ``v n`` with ``v = G (sigma_target - sigma)``,
-    ``G = alpha A / (K dt)``, ``K`` the summed stiffness of the wall's contacts
-    (PFC's and Yade's gain), ``|v| <= vmax``; without contacts the wall advances
-    at ``vmax``.  ``measured[w]`` gets (sigma, K, n_contacts) for every wall.
+    target by the wall velocity ``v n``, a proportional-integral law on the
+    stress error ``e = sigma_target - sigma``::
+
+        v = G (e + I / N_I),   G = alpha A / (K dt),   I = sum of e over steps
+
+    ``K`` the summed stiffness of the wall's contacts (the proportional gain is
+    PFC's and Yade's), ``N_I = SERVO_INTEGRAL_STEPS``; the integral lets the
+    wall follow a bed that yields (whose stiffness is far below ``K``) and is
+    reset when the error changes sign (no wind-up).  ``|v| <= vmax``; without
+    contacts the wall advances at ``vmax``.  ``measured[w]`` gets (sigma, K,
+    n_contacts, I) for every wall.
     """
     nw = wall_n.shape[0]
     for w in range(nw):
@@ -57,10 +65,17 @@ def servo_walls(wf, wov, pbody, kn_b, wall_n, wall_kn, wall_v, servo, measured, 
         if servo[w, SERVO_ON] <= 0.0:
             continue
         vmax = servo[w, SERVO_VMAX]
+        e = servo[w, SERVO_TARGET] - sigma
         if K > 0.0:
-            v = servo[w, SERVO_GAIN] * area / (K * dt) * (servo[w, SERVO_TARGET] - sigma)
+            I = measured[w, 3]
+            if I * e < 0.0:
+                I = 0.0
+            I += e
+            measured[w, 3] = I
+            v = servo[w, SERVO_GAIN] * area / (K * dt) * (e + I / SERVO_INTEGRAL_STEPS)
             v = min(vmax, max(-vmax, v))
         else:
+            measured[w, 3] = 0.0
             v = vmax
         for a in range(3):
             wall_v[w, a] = v * wall_n[w, a]

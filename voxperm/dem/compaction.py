@@ -52,8 +52,9 @@ class CompactionConfig:
     unbalanced_ratio: float = 0.01
     check_interval: int = 500
     max_steps_per_stage: int = 400_000
-    gain: float = 0.5
+    gain: float = 0.05
     vmax_per_step: float = 1e-4        # wall speed cap, mean radii per step
+    lateral_wall_friction: float = 0.0  # lubricated oedometer: no Janssen arching
     lateral: str = "fixed"
     ramp_steps: int = 2000             # relaxation steps per stiffness decade
 
@@ -126,6 +127,9 @@ def prepare(pk, cfg: CompactionConfig, progress=None):
     walls = pk.walls
     z_top = _bed_top_asm(asm) + 0.25 * float(np.mean(asm.pebble_radius))
     walls = add_top_wall(walls, z_top)
+    for k, n in enumerate(walls.names):
+        if n[0] in "xy":
+            walls.friction[k] = cfg.lateral_wall_friction
     sim = _build(pk, cfg, walls)
     # stiffness ramp, a decade at a time
     k0 = sim.kn.copy()

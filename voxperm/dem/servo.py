@@ -1,10 +1,12 @@
 """Servo-controlled walls (the control law itself is in ``_stepper.servo_walls``).
 
 A wall with its servo on moves along its inward normal at
-``v = G (sigma_target - sigma)``, ``G = alpha A / (K dt)``, ``K`` the summed
-stiffness of its contacts, capped at ``vmax`` - the gain PFC and Yade use:
-in one step the wall corrects the fraction ``alpha`` of the stress error it
-would if the grains touching it were held still.
+``v = G (e + I / N_I)``, ``e = sigma_target - sigma``, ``G = alpha A / (K dt)``,
+``K`` the summed stiffness of its contacts, capped at ``vmax``.  The
+proportional part is the gain PFC and Yade use (in one step the wall corrects
+the fraction ``alpha`` of the error it would if the grains touching it were
+held still); the integral part (reset when the error changes sign) lets the
+wall keep up with a bed that yields.
 """
 from __future__ import annotations
 
@@ -52,6 +54,7 @@ def set_servo(sim, wall, target_pa, alpha=0.5, vmax=None, on=True):
     S[w, SERVO_AREA] = wall_area(sim, w)
     S[w, SERVO_GAIN] = float(alpha)
     S[w, SERVO_VMAX] = float(vmax)
+    sim.walls.measured[w, 3] = 0.0
     if not on:
         sim.walls.velocity[w] = 0.0
     return w
@@ -73,4 +76,4 @@ def add_top_wall(walls, z, name="z+"):
                  np.vstack([walls.velocity, np.zeros((1, 3))]), np.append(walls.kn, 0.0),
                  np.append(walls.friction, -1.0), names=list(walls.names) + [name],
                  servo=np.vstack([walls.servo, np.zeros((1, 5))]),
-                 measured=np.vstack([walls.measured, np.zeros((1, 3))]))
+                 measured=np.vstack([walls.measured, np.zeros((1, 4))]))

@@ -46,8 +46,8 @@ class Walls:
     ``friction`` < 0 means the particle's friction.  ``servo`` (W, 5) holds
     per wall: on (0/1), target stress (Pa), area (m^2), gain factor alpha,
     maximum speed (m/s) - see :func:`voxperm.dem.servo.set_servo`;
-    ``measured`` (W, 3) is filled by the engine: stress (Pa), summed contact
-    stiffness (N/m), number of contacts.
+    ``measured`` (W, 4) is filled by the engine: stress (Pa), summed contact
+    stiffness (N/m), number of contacts, servo integral.
     """
 
     point: np.ndarray
@@ -73,8 +73,11 @@ class Walls:
             self.names = [f"wall{i}" for i in range(w)]
         self.servo = np.zeros((w, 5)) if self.servo is None else \
             np.asarray(self.servo, float).reshape(w, 5).copy()
-        self.measured = np.zeros((w, 3)) if self.measured is None else \
-            np.asarray(self.measured, float).reshape(w, 3).copy()
+        m = np.zeros((w, 4))
+        if self.measured is not None:
+            old = np.asarray(self.measured, float).reshape(w, -1)
+            m[:, :old.shape[1]] = old[:, :4]
+        self.measured = m
 
     def __len__(self):
         return len(self.point)
