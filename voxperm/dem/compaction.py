@@ -2,20 +2,21 @@
 
 Procedure (:func:`compact`):
 
-1. The packing's grains get the loading stiffness (``kn = pi E r`` from
-   ``youngs_modulus``, quartz-like by default) by a ramp: the stiffness grows a
-   decade at a time, each followed by relaxation, so the overlaps left by the
-   soft pluviation contacts shrink without an explosion.  The bed is dry from
-   here on (drag does not matter at these loads); local damping makes the
-   loading quasi-static.
-2. A top wall is placed just above the bed and servo-controlled
-   (:mod:`voxperm.dem.servo`); lateral walls stay fixed (oedometric), or are
-   servo-controlled to the same stress (``lateral="servo"``, isotropic).
+1. A top wall is placed just above the bed and servo-controlled
+   (:mod:`voxperm.dem.servo`); lateral walls stay fixed and frictionless (a
+   lubricated oedometer), or are servo-controlled to the same stress
+   (``lateral="servo"``, isotropic).  Stage 0 MPa is the pluviated bed itself.
+2. Before the first loaded stage the grains get the loading stiffness
+   (``kn = pi E r`` from ``youngs_modulus``, quartz-like by default) a decade
+   at a time *with* the wall stress (:func:`stiffen_under_load`), so the soft
+   pluviation overlaps never meet a stiff spring unloaded (a plain stiffness
+   jump blows a settled bed apart: it lost 70 % of its contacts in a test).
+   The bed is dry from here on (drag does not matter at these loads); local
+   damping makes the loading quasi-static.
 3. For every target stress in order, the run continues until the wall stress
    is within ``tolerance`` of the target and the unbalanced-force ratio is
    below ``unbalanced_ratio`` at two consecutive checks; then the stage's
-   state and measures are appended to the stage file.  Stage 0 MPa is the bed
-   after the stiffness ramp with the wall just touching.
+   state and measures are appended to the stage file.
 
 Every stage group keeps the full engine state, so an interrupted run resumes
 after its last finished stage and ends bit for bit where an uninterrupted one
@@ -36,7 +37,8 @@ from .measure import interior_box, periodic_images, porosity_in_box, porosity_pr
 from .servo import add_top_wall, set_servo
 from .simulation import Settings, Simulation
 
-__all__ = ["CompactionConfig", "compact", "prepare", "run_stage", "stage_record", "parse_stresses"]
+__all__ = ["CompactionConfig", "compact", "prepare", "stiffen_under_load", "run_stage",
+           "stage_record", "parse_stresses"]
 
 
 @dataclass(frozen=True)
@@ -116,38 +118,80 @@ def _settle(sim, steps, chunk=500):
 
 
 def prepare(pk, cfg: CompactionConfig, progress=None):
-    """Simulation ready for loading: loading stiffness (ramped), top wall.
+    """Simulation ready for loading: the pluviated bed with a top wall just
+    above it (the 0 MPa state; grains still at the packing's stiffness).
 
-    ``pk`` is a :class:`voxperm.io.packing.Packing`.  Returns the simulation.
+    ``pk`` is a :class:`voxperm.io.packing.Packing`.
     """
     asm = pk.assembly
-    req = (6.0 * asm.volume / np.pi) ** (1.0 / 3.0) / 2.0
-    kn_target = np.pi * cfg.youngs_modulus * req
-    ratio = np.where(asm.kn > 0, asm.ks / asm.kn, 1.0)
-    walls = pk.walls
-    z_top = _bed_top_asm(asm) + 0.25 * float(np.mean(asm.pebble_radius))
-    walls = add_top_wall(walls, z_top)
+    walls = add_top_wall(pk.walls, _bed_top_asm(asm) + 0.05 * float(np.mean(asm.pebble_radius)))
     for k, n in enumerate(walls.names):
         if n[0] in "xy":
             walls.friction[k] = cfg.lateral_wall_friction
-    sim = _build(pk, cfg, walls)
-    # stiffness ramp, a decade at a time
+    return _build(pk, cfg, walls)
+
+
+def _gravity(sim, factor, g0):
+    sim.settings = replace(sim.settings, gravity=tuple(float(x) * factor for x in g0))
+
+
+def stiffen_under_load(sim, cfg: CompactionConfig, first_mpa, progress=None):
+    """Raise the grains to the loading stiffness ``kn = pi E r`` without a shock.
+
+    Overlaps scale as load / stiffness, so gravity is scaled *with* the
+    stiffness, a decade at a time: the settled bed keeps its overlaps (and its
+    contacts) while the springs stiffen.  Gravity stops growing once the
+    self-weight stress at the floor reaches the first target stress; the
+    remaining decades shrink the overlaps under that load.  Then the top wall
+    takes over (servo at the first target) and gravity returns to normal, a
+    decade at a time.  Returns the number of steps taken.
+    """
+    req = (6.0 * sim.assembly.volume / np.pi) ** (1.0 / 3.0) / 2.0
+    kn_target = np.pi * cfg.youngs_modulus * req
+    ratio = np.where(sim.kn > 0, sim.ks / sim.kn, 1.0)
     k0 = sim.kn.copy()
+    w = _top(sim)
+    g0 = tuple(sim.settings.gravity)
+    gmag = float(np.linalg.norm(g0))
+    sigma_w = float(np.sum(sim.weight) * gmag / wall_area_of(sim, w))   # at the floor
+    cap = max(1.0, first_mpa * 1e6 / sigma_w) if sigma_w > 0 else 1.0
     decades = max(0.0, float(np.log10(np.max(kn_target / k0))))
-    nsteps = int(np.ceil(decades))
-    for i in range(1, nsteps + 1):
+    n = int(np.ceil(decades))
+    steps0 = sim.step
+    gf = 1.0
+    for i in range(1, n + 1):
         f = min(1.0, i / decades) if decades > 0 else 1.0
         kn = k0 * (kn_target / k0) ** f
         _set_stiffness(sim, kn, ratio)
+        gf = min(cap, float(np.mean(kn / k0)))
+        _gravity(sim, gf, g0)
         _settle(sim, cfg.ramp_steps)
         if progress is not None:
-            progress(f"stiffness ramp {i}/{nsteps}: kn = {kn.mean():.3g} N/m")
-    if nsteps == 0:
+            progress(f"stiffness {i}/{n}: kn = {kn.mean():.3g} N/m, gravity x {gf:.3g}")
+    if n == 0:
         _set_stiffness(sim, kn_target, ratio)
-    # the top wall just above the (slightly expanded) bed
-    w = _top(sim)
-    sim.walls.point[w, 2] = _bed_top(sim) + 0.05 * float(np.mean(sim.prad))
-    return sim
+    # the wall takes the load over, gravity back to normal
+    sub = replace(cfg, max_steps_per_stage=cfg.ramp_steps * 20, unbalanced_ratio=0.05,
+                  tolerance=0.05)
+    run_stage(sim, first_mpa, sub)
+    m = int(np.ceil(np.log10(gf))) if gf > 1 else 0
+    for j in range(1, m + 1):
+        _gravity(sim, gf ** (1.0 - j / m), g0)
+        run_stage(sim, first_mpa, sub)
+        if progress is not None:
+            progress(f"gravity back: x {gf ** (1.0 - j / m):.3g}")
+    _gravity(sim, 1.0, g0)
+    return sim.step - steps0
+
+
+def wall_area_of(sim, w):
+    from .servo import wall_area
+    return wall_area(sim, w)
+
+
+def _stiff(sim, cfg):
+    req = (6.0 * sim.assembly.volume / np.pi) ** (1.0 / 3.0) / 2.0
+    return bool(np.allclose(sim.kn, np.pi * cfg.youngs_modulus * req, rtol=1e-9))
 
 
 def _bed_top_asm(asm):
@@ -206,7 +250,7 @@ def stage_record(sim, target_mpa, steps, seconds):
         love_weber_mpa=(lw / 1e6).tolist(),
         lateral_wall_stress_mpa={n: float(sim.walls.measured[k, 0] / 1e6)
                                  for k, n in enumerate(sim.walls.names) if n[0] in "xy"},
-        porosity=phi, porosity_whole_box=phi_all,
+        porosity=phi_all, porosity_interior=phi,
         porosity_profile={"z_m": zc.tolist(), "porosity": prof.tolist()},
         wall_z_m=float(sim.walls.point[w, 2]), unbalanced_ratio=float(sim.unbalanced_force_ratio()),
         coordination_number=fab["coordination_number"],
@@ -334,7 +378,11 @@ def compact(packing, cfg: CompactionConfig, out, resume=False, progress=True, on
             if i < len(records) or s == 0.0:
                 continue
             t0 = time.perf_counter()
+            extra = 0
+            if not _stiff(sim, cfg):
+                extra = stiffen_under_load(sim, cfg, s, say)
             steps, ok = run_stage(sim, s, cfg)
+            steps += extra
             rec = stage_record(sim, s, steps, time.perf_counter() - t0)
             rec["converged"] = ok
             records.append(rec)

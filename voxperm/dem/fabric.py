@@ -6,7 +6,8 @@
 * :func:`inclinations` -- for every non-spherical grain the inclination of its long
   axis *a* to the horizontal plane, and of its plate (the a-b plane) to the
   horizontal, i.e. of its short axis *c* to the vertical (degrees, 0..90).
-  For isotropic orientations the mean of either is pi/2 - 1 rad = 32.7 deg.
+  For isotropic orientations the mean long-axis inclination is pi/2 - 1 rad =
+  32.7 deg and the mean plate inclination 1 rad = 57.3 deg.
 * :func:`orientation_fabric` -- ``<u u^T>`` of long or short axes (trace 1; 1/3 I
   when isotropic); :func:`contact_fabric` the same for contact normals.
 * :func:`fabric_summary` -- all of these per grain class, as plain numbers.
@@ -18,9 +19,11 @@ import numpy as np
 from .particles import quat_to_matrix
 
 __all__ = ["love_weber_stress", "inclinations", "orientation_fabric", "contact_fabric",
-           "fabric_summary", "ISOTROPIC_MEAN_INCLINATION_DEG", "box_volume"]
+           "fabric_summary", "ISOTROPIC_MEAN_INCLINATION_DEG",
+           "ISOTROPIC_MEAN_PLATE_INCLINATION_DEG", "box_volume"]
 
-ISOTROPIC_MEAN_INCLINATION_DEG = float(np.degrees(np.pi / 2 - 1))
+ISOTROPIC_MEAN_INCLINATION_DEG = float(np.degrees(np.pi / 2 - 1))       # long axis to horizontal
+ISOTROPIC_MEAN_PLATE_INCLINATION_DEG = float(np.degrees(1.0))            # plate to horizontal
 ELONGATED = 2.0 / 3.0     # Zingg limits: b/a < 2/3 elongated, c/b < 2/3 flat
 
 

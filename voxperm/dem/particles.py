@@ -11,8 +11,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .shapes import Shape
-
 __all__ = ["Material", "Assembly", "random_quaternions", "quat_to_matrix", "spatial_order"]
 
 

@@ -1,0 +1,125 @@
+"""Servo-wall compaction in stages: targets held, Love-Weber stress, porosity,
+overlaps with quartz stiffness, stage file, resume."""
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from voxperm.cli import main
+from voxperm.dem.compaction import CompactionConfig, compact
+from voxperm.dem.config import PackConfig
+from voxperm.dem.pluviation import pluviate
+from voxperm.io.packing import read_packing, write_packing
+
+
+def _bed(tmp, classes=None, n=300, name="bed.h5"):
+    kw = dict(n_particles=n, box_size=(45e-6, 45e-6), release_height=5e-6, check_interval=1000,
+              max_time=30.0)
+    if classes is not None:
+        kw["classes"] = classes
+    cfg = PackConfig(**kw)
+    res = pluviate(cfg, progress=False)
+    s = res.simulation
+    path = tmp / name
+    write_packing(path, res.assembly, s.lo, s.hi, s.periodic, s.walls, cfg.to_dict(), res.stats)
+    return path
+
+
+@pytest.fixture(scope="module")
+def spheres_bed(tmp_path_factory):
+    return _bed(tmp_path_factory.mktemp("cbed"))
+
+
+@pytest.fixture(scope="module")
+def staged(spheres_bed, tmp_path_factory):
+    out = tmp_path_factory.mktemp("stages") / "stages.h5"
+    cfg = CompactionConfig(stresses_mpa=(0.0, 1.0, 2.0, 4.0, 8.0, 16.0))
+    recs = compact(spheres_bed, cfg, out, progress=False)
+    return recs, out, cfg
+
+
+def test_wall_reaches_and_holds_each_target(staged):
+    recs, out, cfg = staged
+    for r in recs[1:]:
+        assert r["converged"]
+        # within the 1 % tolerance at two consecutive checks (held, not passed through)
+        assert r["wall_stress_mpa"] == pytest.approx(r["stress_mpa"], rel=0.01)
+
+
+def test_love_weber_matches_wall_stress(staged):
+    # At equilibrium the average stress of the assembly in the loading direction
+    # equals the wall stress (self-weight adds ~1e-5 MPa): within 3 %.
+    recs, _, _ = staged
+    for r in recs[1:]:
+        assert r["love_weber_zz_mpa"] == pytest.approx(r["wall_stress_mpa"], rel=0.03)
+
+
+def test_porosity_falls_and_its_change_shrinks(staged):
+    recs, _, _ = staged
+    phi = np.array([r["porosity"] for r in recs])
+    s = np.array([r["stress_mpa"] for r in recs])
+    print("porosity by stage:", dict(zip(s.tolist(), np.round(phi, 5).tolist())))
+    # sample porosity (between the walls): falls at every stage ...
+    assert np.all(np.diff(phi) < 0)
+    # ... and the change per MPa shrinks (rearrangement early, elastic later)
+    d = -np.diff(phi[1:]) / np.diff(s[1:])
+    assert d[-1] < d[0]
+
+
+def test_quartz_stiffness_keeps_overlaps_small(staged):
+    recs, _, cfg = staged
+    last = recs[-1]
+    assert cfg.youngs_modulus == 7e10
+    assert last["mean_overlap_ratio"] < 0.01
+    assert last["kn_mean"] == pytest.approx(np.pi * 7e10 * 4.5e-6, rel=1e-6)
+
+
+def test_stage_file_layout(staged):
+    recs, out, cfg = staged
+    with h5py.File(out, "r") as f:
+        assert f.attrs["format"] == "voxperm-stages"
+        assert sorted(f["stages"]) == ["000", "001", "002", "003", "004", "005"]
+        g = f["stages/003"]
+        assert g.attrs["stress_mpa"] == 4.0
+        assert "state" in g
+        assert json.loads(f.attrs["compaction"])["stresses_mpa"] == list(cfg.stresses_mpa)
+    pk = read_packing(out, stage=3)
+    assert pk.stats["stress_mpa"] == 4.0 and pk.assembly.n_bodies == 300
+
+
+def test_resume_after_interruption_matches(spheres_bed, tmp_path):
+    cfg = CompactionConfig(stresses_mpa=(0.0, 1.0, 2.0))
+    full = tmp_path / "full.h5"
+    a = compact(spheres_bed, cfg, full, progress=False)
+    part = tmp_path / "part.h5"
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_one(rec):
+        if rec["stress_mpa"] == 1.0:
+            raise Stop
+
+    with pytest.raises(Stop):
+        compact(spheres_bed, cfg, part, progress=False, on_stage=stop_after_one)
+    b = compact(spheres_bed, cfg, part, resume=True, progress=False)
+    assert len(b) == 3 and b[-1]["steps"] == a[-1]["steps"]
+    pa, pb = read_packing(full, stage=2), read_packing(part, stage=2)
+    assert np.array_equal(pa.assembly.position, pb.assembly.position)
+    assert np.array_equal(pa.state["vel"], pb.state["vel"])
+
+
+def test_compact_cli(spheres_bed, tmp_path, capsys):
+    out = tmp_path / "s.h5"
+    js = tmp_path / "s.json"
+    rc = main(["compact", str(spheres_bed), "--stress-mpa", "0,1", "--out", str(out),
+               "--json", str(js), "--csv-dir", str(tmp_path / "csv"), "--quiet"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "wall MPa" in text and "porosity" in text
+    stages = json.loads(js.read_text())
+    for k in ("stress_mpa", "wall_stress_mpa", "porosity", "coordination_number",
+              "mean_inclination_deg", "seconds"):
+        assert k in stages[1]
+    assert len(list((tmp_path / "csv").glob("*.csv"))) == 2
