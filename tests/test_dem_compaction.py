@@ -31,3 +31,13 @@ def test_parse_stresses_and_cli_errors(tmp_path, capsys):
         CompactionConfig(stresses_mpa=(2.0, 1.0))
     assert main(["compact", str(tmp_path / "none.h5"), "--out", str(tmp_path / "o.h5")]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_stage_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    from voxperm.dem.plots import plot_stages
+    recs = [dict(stress_mpa=s, porosity=0.44 - 0.001 * s,
+                 mean_inclination_deg={"plate": 40 - 0.1 * s, "elongated": 20 - 0.05 * s})
+            for s in (0.0, 1.0, 2.0)]
+    out = plot_stages(recs, tmp_path / "stages.png")
+    assert out.stat().st_size > 1000

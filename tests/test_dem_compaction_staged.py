@@ -9,13 +9,16 @@ import pytest
 from voxperm.cli import main
 from voxperm.dem.compaction import CompactionConfig, compact
 from voxperm.dem.config import PackConfig
+from voxperm.dem.fabric import ISOTROPIC_MEAN_INCLINATION_DEG, ISOTROPIC_MEAN_PLATE_INCLINATION_DEG
 from voxperm.dem.pluviation import pluviate
+from voxperm.dem.sampling import Distribution, GrainClass
 from voxperm.io.packing import read_packing, write_packing
 
 
-def _bed(tmp, classes=None, n=300, name="bed.h5"):
+def _bed(tmp, classes=None, n=300, name="bed.h5", **extra):
     kw = dict(n_particles=n, box_size=(45e-6, 45e-6), release_height=5e-6, check_interval=1000,
               max_time=30.0)
+    kw.update(extra)
     if classes is not None:
         kw["classes"] = classes
     cfg = PackConfig(**kw)
@@ -108,6 +111,30 @@ def test_resume_after_interruption_matches(spheres_bed, tmp_path):
     pa, pb = read_packing(full, stage=2), read_packing(part, stage=2)
     assert np.array_equal(pa.assembly.position, pb.assembly.position)
     assert np.array_equal(pa.state["vel"], pb.state["vel"])
+
+
+def test_mixed_bed_grains_tilt_flatter_under_load(tmp_path):
+    # Oedometric loading of plates, rods and spheres (periodic x, y): the mean
+    # inclination of the non-spherical grains at 16 MPa is below that at 0 MPa
+    # (measured on this bed: plates 40.8 -> 40.4 deg, rods 20.4 -> 19.6 deg;
+    # the isotropic values are 57.3 deg for plates and 32.7 deg for long axes).
+    classes = (
+        GrainClass("plate", 0.5, Distribution("fixed", value=9e-6), "ellipsoid",
+                   Distribution("fixed", value=0.8), Distribution("fixed", value=0.3), n_pebbles=8),
+        GrainClass("elongated", 0.25, Distribution("fixed", value=9e-6), "ellipsoid",
+                   Distribution("fixed", value=0.35), Distribution("fixed", value=0.9), n_pebbles=5),
+        GrainClass("spherical", 0.25, Distribution("fixed", value=9e-6)),
+    )
+    bed = _bed(tmp_path, classes, n=300, name="mixed.h5", box_size=(60e-6, 60e-6), periodic=True)
+    recs = compact(bed, CompactionConfig(stresses_mpa=(0.0, 1.0, 16.0)), tmp_path / "m.h5",
+                   progress=False)
+    r0, r16 = recs[0], recs[-1]
+    print("mean inclination 0 MPa:", r0["mean_inclination_deg"], "16 MPa:", r16["mean_inclination_deg"])
+    assert all(r["converged"] for r in recs[1:])
+    for name in ("plate", "elongated"):
+        assert r16["mean_inclination_deg"][name] < r0["mean_inclination_deg"][name]
+    assert r0["mean_inclination_deg"]["plate"] < ISOTROPIC_MEAN_PLATE_INCLINATION_DEG
+    assert r0["mean_inclination_deg"]["elongated"] < ISOTROPIC_MEAN_INCLINATION_DEG
 
 
 def test_compact_cli(spheres_bed, tmp_path, capsys):
