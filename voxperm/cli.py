@@ -284,11 +284,11 @@ def cmd_compact(args):
     if args.json:
         _write_json(args.json, records)
     if args.csv_dir:
-        from .io.packing import read_packing as rp, write_csv
+        from .io.packing import write_csv
         d = Path(args.csv_dir)
         d.mkdir(parents=True, exist_ok=True)
         for i, r in enumerate(records):
-            st = rp(args.out, stage=i)
+            st = read_packing(args.out, stage=i)
             write_csv(d / f"stage_{i:03d}_{r['stress_mpa']:g}MPa.csv", st.assembly)
     if args.plot:
         from .dem.plots import plot_stages

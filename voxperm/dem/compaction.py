@@ -34,7 +34,7 @@ import numpy as np
 
 from .fabric import fabric_summary, love_weber_stress
 from .measure import interior_box, periodic_images, porosity_in_box, porosity_profile
-from .servo import add_top_wall, set_servo
+from .servo import add_top_wall, set_servo, wall_area
 from .simulation import Settings, Simulation
 
 __all__ = ["CompactionConfig", "compact", "prepare", "stiffen_under_load", "run_stage",
@@ -153,7 +153,7 @@ def stiffen_under_load(sim, cfg: CompactionConfig, first_mpa, progress=None):
     w = _top(sim)
     g0 = tuple(sim.settings.gravity)
     gmag = float(np.linalg.norm(g0))
-    sigma_w = float(np.sum(sim.weight) * gmag / wall_area_of(sim, w))   # at the floor
+    sigma_w = float(np.sum(sim.weight) * gmag / wall_area(sim, w))   # at the floor
     cap = max(1.0, first_mpa * 1e6 / sigma_w) if sigma_w > 0 else 1.0
     decades = max(0.0, float(np.log10(np.max(kn_target / k0))))
     n = int(np.ceil(decades))
@@ -182,11 +182,6 @@ def stiffen_under_load(sim, cfg: CompactionConfig, first_mpa, progress=None):
             progress(f"gravity back: x {gf ** (1.0 - j / m):.3g}")
     _gravity(sim, 1.0, g0)
     return sim.step - steps0
-
-
-def wall_area_of(sim, w):
-    from .servo import wall_area
-    return wall_area(sim, w)
 
 
 def _stiff(sim, cfg):

@@ -235,14 +235,12 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
     log: list = []
     sim = None
     wall0 = 0.0
-    steps0 = 0
     if resume and checkpoint is not None:
         ck = read_checkpoint(checkpoint, cfg)
         if ck is not None:
             asm, zone_top, state, log, wall0 = ck
             sim = make_simulation(cfg, asm, zone_top)
             sim.set_state(state)
-            steps0 = sim.step
     if sim is None:
         asm, zone_top = release_assembly(cfg)
         sim = make_simulation(cfg, asm, zone_top)
@@ -282,5 +280,4 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
     stats = pack_stats(sim, cfg, seconds=seconds, steps=sim.step)
     stats["settled"] = settled
     stats["seed"] = cfg.seed
-    del steps0
     return PluviationResult(sim.assembly, sim, settled, log, stats)
