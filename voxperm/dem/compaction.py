@@ -208,15 +208,7 @@ def _set_stiffness(sim, kn, ratio):
 
 def _porosity(sim):
     xyzr = np.column_stack([sim.ppos, sim.prad])
-    lo = sim.lo.copy()
-    hi = sim.hi.copy()
-    W = sim.walls
-    lo[2] = W.point[W.index("z-"), 2]
-    hi[2] = W.point[_top(sim), 2]
-    for a, ax in enumerate("xy"):
-        if f"{ax}-" in W.names:
-            lo[a] = W.point[W.index(f"{ax}-"), a]
-            hi[a] = W.point[W.index(f"{ax}+"), a]
+    lo, hi = sim.wall_box()          # floor to top wall, wall to wall (or the period)
     if sim.periodic.any():
         wr = xyzr.copy()
         for a in range(3):

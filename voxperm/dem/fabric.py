@@ -36,18 +36,7 @@ def _wrap(d, box, periodic):
 
 def box_volume(sim) -> float:
     """Volume enclosed by the box walls (periodic axes: the period)."""
-    lo = sim.lo.copy()
-    hi = sim.hi.copy()
-    W = sim.walls
-    for w in range(len(W)):
-        n = W.normal[w]
-        a = int(np.argmax(np.abs(n)))
-        if abs(abs(n[a]) - 1.0) > 1e-12:
-            continue
-        if n[a] > 0:
-            lo[a] = W.point[w, a]
-        else:
-            hi[a] = W.point[w, a]
+    lo, hi = sim.wall_box()
     return float(np.prod(hi - lo))
 
 

@@ -20,20 +20,8 @@ __all__ = ["set_servo", "wall_area", "wall_stress", "add_top_wall"]
 def wall_area(sim, w) -> float:
     """Area of wall ``w`` of a box: the product of the box extents (walls or
     periods) across its normal."""
-    n = np.abs(sim.walls.normal[w])
-    a = int(np.argmax(n))
-    lo = sim.lo.copy()
-    hi = sim.hi.copy()
-    W = sim.walls
-    for k in range(len(W)):
-        nk = W.normal[k]
-        ak = int(np.argmax(np.abs(nk)))
-        if ak == a or abs(abs(nk[ak]) - 1) > 1e-12:
-            continue
-        if nk[ak] > 0:
-            lo[ak] = W.point[k, ak]
-        else:
-            hi[ak] = W.point[k, ak]
+    a = int(np.argmax(np.abs(sim.walls.normal[w])))
+    lo, hi = sim.wall_box()
     ext = hi - lo
     return float(np.prod([ext[b] for b in range(3) if b != a]))
 

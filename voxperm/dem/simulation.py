@@ -369,6 +369,23 @@ class Simulation:
         return dict(pebble=p, body=self.pbody[p], wall=w, force=-self.wf[p, w].copy(),
                     overlap=self.wov[p, w].copy())
 
+    def wall_box(self):
+        """``(lo, hi)`` of the box the axis-aligned walls enclose; axes without
+        such a wall (periodic or open) keep the simulation box ``lo``/``hi``."""
+        lo = self.lo.copy()
+        hi = self.hi.copy()
+        W = self.walls
+        for w in range(len(W)):
+            n = W.normal[w]
+            a = int(np.argmax(np.abs(n)))
+            if abs(abs(n[a]) - 1.0) > 1e-12:
+                continue
+            if n[a] > 0:
+                lo[a] = W.point[w, a]
+            else:
+                hi[a] = W.point[w, a]
+        return lo, hi
+
     def wall_forces(self) -> np.ndarray:
         """Total force exerted by the grains on each wall (W, 3)."""
         return self.wf.sum(axis=0)
