@@ -11,25 +11,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..raster import spheres_to_image
+from ..raster.grains import bed_surface
 
 __all__ = ["bed_surface", "interior_box", "periodic_images", "porosity_in_box", "porosity_profile", "BedMeasure",
            "measure_bed", "terminal_velocity"]
-
-
-def bed_surface(xyzr, lo, hi, column=None) -> float:
-    """Height of the free surface: the median over lateral columns (edge about
-    two mean diameters) of the highest grain top in each column."""
-    xyzr = np.asarray(xyzr, float)
-    if column is None:
-        column = 4.0 * float(np.mean(xyzr[:, 3]))
-    nx = max(1, int((hi[0] - lo[0]) / column))
-    ny = max(1, int((hi[1] - lo[1]) / column))
-    ix = np.clip(((xyzr[:, 0] - lo[0]) / (hi[0] - lo[0]) * nx).astype(int), 0, nx - 1)
-    iy = np.clip(((xyzr[:, 1] - lo[1]) / (hi[1] - lo[1]) * ny).astype(int), 0, ny - 1)
-    top = np.full(nx * ny, -np.inf)
-    np.maximum.at(top, ix * ny + iy, xyzr[:, 2] + xyzr[:, 3])
-    top = top[np.isfinite(top)]
-    return float(np.median(top)) if len(top) else float(lo[2])
 
 
 def interior_box(lo, hi, surface, margin, periodic=(False, False, False)):

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..raster.grains import quat_to_matrix  # noqa: F401  (re-exported)
+
 __all__ = ["Material", "Assembly", "random_quaternions", "quat_to_matrix", "spatial_order"]
 
 
@@ -60,23 +62,6 @@ class Material:
         if self.kn is not None:
             return np.full(r.shape, float(self.kn))
         return np.pi * float(self.youngs_modulus) * r
-
-
-def quat_to_matrix(q):
-    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) = (w, x, y, z)."""
-    q = np.asarray(q, float)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    R = np.empty(q.shape[:-1] + (3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - w * z)
-    R[..., 0, 2] = 2 * (x * z + w * y)
-    R[..., 1, 0] = 2 * (x * y + w * z)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - w * x)
-    R[..., 2, 0] = 2 * (x * z - w * y)
-    R[..., 2, 1] = 2 * (y * z + w * x)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
 
 
 def _spread_bits(v):

@@ -341,11 +341,12 @@ def atomic_path(path):
     return Path(tmp)
 
 
-def write_image(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), attrs=None) -> Path:
+def write_image(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), attrs=None, extra=None) -> Path:
     """Write a pore image to HDF5 in the voxperm layout.
 
     Dataset ``image`` (uint8, 1 = pore, gzip), attributes ``voxel_size``
-    (metres, 3 floats), ``origin`` (metres) and any ``attrs``.  The file is
+    (metres, 3 floats), ``origin`` (metres) and any ``attrs``; ``extra`` maps
+    names to further same-shape datasets (e.g. ``solid_fraction``).  The file is
     written to a temporary name and renamed, so an existing file is never left
     half-written.
     """
@@ -365,6 +366,9 @@ def write_image(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), attrs=None) -> P
             ds.attrs["pore_value"] = 1
             for k, v in (attrs or {}).items():
                 ds.attrs[k] = v
+            for k, v in (extra or {}).items():
+                f.create_dataset(k, data=np.asarray(v), compression="gzip", compression_opts=4,
+                                 chunks=True)
         os.replace(tmp, path)
     finally:
         if tmp.exists():

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -36,7 +37,7 @@ import numpy as np
 from .images import atomic_path
 
 __all__ = ["Packing", "write_packing", "read_packing", "write_packing_group", "read_packing_group",
-           "write_csv", "read_csv", "write_checkpoint", "read_checkpoint", "PackingError",
+           "write_csv", "read_csv", "read_table", "open_packing_group", "write_checkpoint", "read_checkpoint", "PackingError",
            "FORMAT"]
 
 FORMAT = "voxperm-packing"
@@ -160,9 +161,11 @@ def write_packing(path, assembly, lo, hi, periodic, walls=None, config=None, sta
     return path
 
 
-def read_packing(path, stage=None) -> Packing:
-    """Read a packing file, or stage ``stage`` (index or name) of a staged file
-    (groups under ``/stages``)."""
+@contextmanager
+def open_packing_group(path, stage=None):
+    """Open a packing file and yield ``(group, label)``: the file itself, or
+    stage ``stage`` (index or name; default the last) of a staged file (groups
+    under ``/stages``)."""
     import h5py
 
     path = Path(path)
@@ -174,20 +177,30 @@ def read_packing(path, stage=None) -> Packing:
         raise PackingError(f"{path}: cannot open as HDF5 ({e}); is the file complete?") from None
     with f:
         if stage is None:
-            if f.attrs.get("format") == FORMAT:
-                return read_packing_group(f, str(path))
-            if "stages" in f and len(f["stages"]):
+            if f.attrs.get("format") != FORMAT and "stages" in f and len(f["stages"]):
                 names = sorted(f["stages"])
-                return read_packing_group(f["stages"][names[-1]], f"{path}:{names[-1]}")
-            return read_packing_group(f, str(path))
+                yield f["stages"][names[-1]], f"{path}:{names[-1]}"
+            else:
+                yield f, str(path)
+            return
         if "stages" not in f:
             raise PackingError(f"{path}: has no stages; drop --stage")
         names = sorted(f["stages"])
-        key = names[int(stage)] if str(stage).lstrip("-").isdigit() and str(stage) not in names \
-            else str(stage)
+        key = str(stage)
         if key not in f["stages"]:
-            raise PackingError(f"{path}: no stage {stage!r}; stages are {', '.join(names)}")
-        return read_packing_group(f["stages"][key], f"{path}:{key}")
+            try:
+                key = names[int(stage)]
+            except (ValueError, IndexError):
+                raise PackingError(f"{path}: no stage {stage!r}; stages are {', '.join(names)} "
+                                   f"(or an index 0..{len(names) - 1})") from None
+        yield f["stages"][key], f"{path}:{key}"
+
+
+def read_packing(path, stage=None) -> Packing:
+    """Read a packing file, or stage ``stage`` (index or name) of a staged file
+    (groups under ``/stages``; default the last)."""
+    with open_packing_group(path, stage) as (g, label):
+        return read_packing_group(g, label)
 
 
 # -- CSV -----------------------------------------------------------------------------
@@ -210,6 +223,61 @@ def write_csv(path, assembly) -> Path:
     return path
 
 
+def read_table(path, need=("x", "y", "z", "r"), error=None):
+    """Read a numeric CSV table with a header line.
+
+    Returns ``(columns, data)``: the lower-cased column names and a float
+    array (rows, columns).  Blank lines and lines starting with ``#`` are
+    skipped; separators are commas (or semicolons).  A row with the wrong
+    number of values or a value that is not a number raises ``error``
+    (default :class:`PackingError`) naming the file, the line and the column.
+    """
+    error = error or PackingError
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"grain list not found: {path}")
+    cols, rows = None, []
+    try:
+        fh = open(path, encoding="utf-8")
+    except OSError as e:
+        raise error(f"cannot open {path} ({e})") from None
+    with fh:
+        try:
+            for lineno, line in enumerate(fh, 1):
+                text = line.strip()
+                if not text or text.startswith("#"):
+                    continue
+                fields = [t.strip() for t in text.replace(";", ",").split(",")]
+                if cols is None:
+                    cols = [c.lower() for c in fields]
+                    missing = [c for c in need if c not in cols]
+                    if missing:
+                        raise error(f"{path}: line {lineno}: header must name the columns "
+                                    f"{','.join(need)} (missing {','.join(missing)}; got {text!r})")
+                    continue
+                if len(fields) != len(cols):
+                    raise error(f"{path}: line {lineno}: {len(fields)} values but the header "
+                                f"names {len(cols)} columns")
+                row = []
+                for c, t in zip(cols, fields):
+                    try:
+                        v = float(t)
+                    except ValueError:
+                        raise error(f"{path}: line {lineno}: column {c!r}: {t!r} is not a "
+                                    "number") from None
+                    if not np.isfinite(v):
+                        raise error(f"{path}: line {lineno}: column {c!r} is {t} (not finite)")
+                    row.append(v)
+                rows.append(row)
+        except UnicodeDecodeError:
+            raise error(f"{path}: not a text file (CSV with a header x,y,z,r expected)") from None
+    if cols is None:
+        raise error(f"{path}: empty file (CSV with a header x,y,z,r expected)")
+    if not rows:
+        raise error(f"{path}: no data rows after the header")
+    return cols, np.array(rows, float)
+
+
 def read_csv(path, material=None, scale: float = 1.0):
     """Import a sphere list (header with at least x, y, z, r; optional ``body``
     column groups rows into rigid clumps).  Returns an Assembly.
@@ -219,23 +287,8 @@ def read_csv(path, material=None, scale: float = 1.0):
     from ..dem.particles import Assembly, Material
     from ..dem.shapes import principal_frame, sphere
 
-    path = Path(path)
-    if not path.is_file():
-        raise PackingError(f"sphere list not found: {path}")
-    with open(path) as fh:
-        header = fh.readline().strip()
-    cols = [c.strip().lower() for c in header.replace(";", ",").split(",")]
+    cols, data = read_table(path, need=("x", "y", "z", "r"))
     need = ["x", "y", "z", "r"]
-    if not all(c in cols for c in need):
-        raise PackingError(f"{path}: header must name columns x,y,z,r (got {header!r})")
-    try:
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except ValueError as e:
-        raise PackingError(f"{path}: cannot parse numbers ({e})") from None
-    if data.shape[0] == 0:
-        raise PackingError(f"{path}: no spheres")
-    if data.shape[1] != len(cols):
-        raise PackingError(f"{path}: {data.shape[1]} columns but the header names {len(cols)}")
     xyzr = data[:, [cols.index(c) for c in need]] * scale
     if not np.all(np.isfinite(xyzr)) or np.any(xyzr[:, 3] <= 0):
         raise PackingError(f"{path}: non-finite values or non-positive radii")

@@ -1,44 +1,6 @@
-"""numba kernels for drawing spheres into voxel images (voxel-centre test)."""
+"""numba kernel that relaxes overlaps of random sphere packs (generators)."""
 import numba as nb
 import numpy as np
-
-
-@nb.njit(cache=True, inline="always")
-def _wrap(i, n, periodic):
-    """Index ``i`` folded into ``[0, n)`` when periodic, else -1 when outside."""
-    if periodic:
-        return i % n
-    return i if 0 <= i < n else -1
-
-
-@nb.njit(cache=True)
-def draw_spheres(solid, centres, radii, periodic):
-    """Mark voxels whose centre lies inside any sphere (voxel units).
-
-    Voxel (i, j, k) has its centre at (i + 0.5, j + 0.5, k + 0.5).  Only the
-    voxels of each sphere's bounding box are visited; with ``periodic`` the box
-    wraps around the image.
-    """
-    nx, ny, nz = solid.shape
-    for s in range(centres.shape[0]):
-        cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
-        r = radii[s]
-        r2 = r * r
-        for i in range(int(np.floor(cx - r - 0.5)), int(np.ceil(cx + r - 0.5)) + 1):
-            ii = _wrap(i, nx, periodic)
-            dx2 = (i + 0.5 - cx) ** 2
-            if ii < 0 or dx2 > r2:
-                continue
-            for j in range(int(np.floor(cy - r - 0.5)), int(np.ceil(cy + r - 0.5)) + 1):
-                jj = _wrap(j, ny, periodic)
-                dxy2 = dx2 + (j + 0.5 - cy) ** 2
-                if jj < 0 or dxy2 > r2:
-                    continue
-                for k in range(int(np.floor(cz - r - 0.5)), int(np.ceil(cz + r - 0.5)) + 1):
-                    kk = _wrap(k, nz, periodic)
-                    if kk >= 0 and dxy2 + (k + 0.5 - cz) ** 2 <= r2:
-                        solid[ii, jj, kk] = True
-    return solid
 
 
 @nb.njit(cache=True)

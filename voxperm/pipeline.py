@@ -1,0 +1,91 @@
+"""Packing to permeability: rasterise at refined voxel sizes and solve.
+
+:func:`solve_packing` is the geometric convergence study of a packing: the
+same box is rasterised at ``h, h/2, ...`` (each image drawn from the grains,
+not up-sampled, so the staircase error of the curved grain surfaces shrinks
+too), solved with the MAC Stokes solver, and Richardson-extrapolated with
+order 1 -- the order of that staircase error -- or, with three levels or more,
+the observed order.  This module glues the raster and stokes stages; neither
+imports the other.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .raster.grains import Grains, read_grains
+from .raster.sample import PackingImage, image_packing
+
+__all__ = ["PackingStudy", "solve_packing"]
+
+
+@dataclass
+class PackingStudy:
+    """Images (coarse to fine), their permeability results and the
+    Richardson estimates per axis."""
+
+    images: list
+    results: list
+    estimates: dict
+
+    @property
+    def finest(self) -> PackingImage:
+        return self.images[-1]
+
+    def to_dict(self) -> dict:
+        levels = []
+        for im, res in zip(self.images, self.results):
+            levels.append(dict(voxel_size_m=list(im.raster.voxel_size), shape=list(im.raster.pore.shape),
+                               porosity_image=im.raster.porosity,
+                               raster_seconds=im.raster.seconds, result=res.to_dict()))
+        first = self.images[0]
+        out = dict(source=first.grains.source, box_lo_m=first.lo.tolist(), box_hi_m=first.hi.tolist(),
+                   levels=levels, axes={})
+        if first.geometric is not None:
+            out["porosity_geometric"] = first.geometric.porosity
+        for a, est in self.estimates.items():
+            out["axes"][a] = dict(k_levels_m2=est.values, k_extrapolated_m2=est.k_extrapolated,
+                                  k_extrapolated_mD=est.k_extrapolated / 9.869233e-16,
+                                  error_estimate=est.error_estimate, order=est.order,
+                                  order_observed=est.order_observed)
+        return out
+
+
+def solve_packing(source, voxel_size=None, *, voxels_per_diameter=None, levels: int = 2,
+                  ratio: int = 2, axis="z", stage=None, draw: str = "ellipsoid", cube=None,
+                  margin: float = 0.0, center=None, box=None, scale: float = 1.0,
+                  order: float | None = 1.0, **solve_kw) -> PackingStudy:
+    """Permeability of a packing box at ``levels`` voxel sizes ``h / ratio**i``
+    with a Richardson estimate of the geometric (staircase) error.
+
+    ``order`` is the assumed convergence order with two levels (1, the
+    staircase error of curved walls); with three or more levels the observed
+    order is used.  ``solve_kw`` goes to :func:`voxperm.stokes.permeability`.
+    """
+    from .stokes.refine import resolution_study
+
+    if levels < 1:
+        raise ValueError(f"levels must be >= 1, got {levels}")
+    grains = source if isinstance(source, Grains) else read_grains(source, stage=stage, draw=draw,
+                                                                   scale=scale)
+    first = image_packing(grains, voxel_size=voxel_size, voxels_per_diameter=voxels_per_diameter,
+                          cube=cube, margin=margin, center=center, box=box, stage=stage, draw=draw)
+    h = first.raster.voxel_size[0]
+    lo, hi = first.lo, first.hi
+    images = [first]
+    for i in range(1, levels):
+        hi_ = h / ratio ** i
+        images.append(image_packing(grains, voxel_size=hi_, box=(lo, hi), margin=0.0, draw=draw,
+                                    geometric=False))
+    if levels == 1:
+        from .stokes import permeability
+
+        res = permeability(first.raster.pore, first.raster.voxel_size, axis=axis, **solve_kw)
+        return PackingStudy(images, [res], {})
+    # the finer grids cover the same box: n doubles exactly, so ratio holds
+    for im in images[1:]:
+        assert np.allclose(im.lo, lo) and np.allclose(im.hi, hi)
+    results, estimates = resolution_study([(im.raster.pore, im.raster.voxel_size) for im in images],
+                                          axis=axis, order=order, ratio=float(ratio), **solve_kw)
+    return PackingStudy(images, results, estimates)
