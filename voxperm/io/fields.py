@@ -14,12 +14,16 @@ import numpy as np
 
 from .images import atomic_path
 
-__all__ = ["write_fields"]
+__all__ = ["write_fields", "write_image_vti", "write_network_vtp"]
 
 
 def _b64(arr: np.ndarray) -> str:
     raw = np.ascontiguousarray(arr).tobytes()
     return base64.b64encode(np.uint64(len(raw)).tobytes() + raw).decode("ascii")
+
+
+def _vtk_type(flat):
+    return {"u1": "UInt8", "i8": "Int64", "f8": "Float64", "f4": "Float32"}[flat.dtype.str[1:]]
 
 
 def _write_vti(path, pore, voxel_size, origin, arrays):
@@ -37,7 +41,7 @@ def _write_vti(path, pore, voxel_size, origin, arrays):
             ncomp = a.shape[-1]
         else:
             flat, ncomp = a.ravel(order="F"), 1
-        vtype = {"u1": "UInt8", "f8": "Float64", "f4": "Float32"}[flat.dtype.str[1:]]
+        vtype = _vtk_type(flat)
         lines.append(f'<DataArray type="{vtype}" Name="{name}" NumberOfComponents="{ncomp}" '
                      f'format="binary">{_b64(flat)}</DataArray>')
     lines += ["</CellData>", "</Piece>", "</ImageData>", "</VTKFile>"]
@@ -101,3 +105,55 @@ def write_fields(path, pore, voxel_size, fields: dict, origin=(0.0, 0.0, 0.0)) -
     else:
         raise ValueError(f"unknown fields format {ext!r}: use .h5 or .vti")
     return written
+
+
+def write_image_vti(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), arrays=None) -> Path:
+    """Write the pore image (cell data ``pore``) and any same-shape cell
+    arrays (scalars, or vectors with a last axis of 3) as VTK ImageData."""
+    path = Path(path)
+    tmp = atomic_path(path)
+    try:
+        _write_vti(tmp, np.asarray(pore), voxel_size, origin, dict(arrays or {}))
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def write_network_vtp(path, coords, conns, pore_data=None, throat_data=None) -> Path:
+    """Write a pore network as VTK PolyData: pores are points (``pore_data``
+    as point data), throats are lines (``throat_data`` as cell data)."""
+    coords = np.ascontiguousarray(np.asarray(coords, np.float64))
+    conns = np.ascontiguousarray(np.asarray(conns, np.int64))
+    npts, nlines = len(coords), len(conns)
+    lines = ['<?xml version="1.0"?>',
+             '<VTKFile type="PolyData" version="1.0" byte_order="LittleEndian" header_type="UInt64">',
+             "<PolyData>",
+             f'<Piece NumberOfPoints="{npts}" NumberOfVerts="0" NumberOfLines="{nlines}" '
+             'NumberOfStrips="0" NumberOfPolys="0">',
+             "<Points>",
+             f'<DataArray type="Float64" NumberOfComponents="3" format="binary">{_b64(coords.ravel())}'
+             "</DataArray>", "</Points>", "<Lines>",
+             f'<DataArray type="Int64" Name="connectivity" format="binary">{_b64(conns.ravel())}</DataArray>',
+             f'<DataArray type="Int64" Name="offsets" format="binary">'
+             f'{_b64(np.arange(2, 2 * nlines + 1, 2, dtype=np.int64))}</DataArray>',
+             "</Lines>"]
+    for tag, data in (("PointData", pore_data), ("CellData", throat_data)):
+        lines.append(f"<{tag}>")
+        for name, a in (data or {}).items():
+            a = np.asarray(a)
+            a = a.astype(np.float64) if a.dtype.kind in "fbiu" and a.dtype.str[1:] not in ("f8", "f4", "i8", "u1") else a
+            lines.append(f'<DataArray type="{_vtk_type(a.ravel())}" Name="{name}" format="binary">'
+                         f"{_b64(a.ravel())}</DataArray>")
+        lines.append(f"</{tag}>")
+    lines += ["</Piece>", "</PolyData>", "</VTKFile>"]
+    path = Path(path)
+    tmp = atomic_path(path)
+    try:
+        tmp.write_text("\n".join(lines))
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path

@@ -1,0 +1,144 @@
+"""Pore-network comparison: snow2 + OpenPNM, voxperm pnm / compare, VTK export."""
+import base64
+import json
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("porespy")
+pytest.importorskip("openpnm")
+
+from voxperm.cli import main                      # noqa: E402
+from voxperm.io import read_image                 # noqa: E402
+from voxperm.pnm import compare, pnm_permeability  # noqa: E402
+from voxperm.stokes import permeability           # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE = ROOT / "data" / "sample_spheres.h5"
+BEREA = ROOT.parent / "shared" / "data" / "ct" / "berea_200.npz"
+
+
+@pytest.fixture(scope="module")
+def sample():
+    return read_image(SAMPLE)
+
+
+@pytest.fixture(scope="module")
+def sample_pnm(sample):
+    return pnm_permeability(sample.pore, sample.voxel_size, "all", keep_network=True)
+
+
+def test_sample_xyz_finite_and_near_fd(sample, sample_pnm):
+    """PNM k along x, y, z finite and positive; within a factor 1.5 of the FD value at
+    the image resolution (snow2 networks on sphere packs are typically within 20-30 %
+    of direct simulation; measured 79-91 mD against FD 83 mD along z)."""
+    fd = permeability(sample.pore, sample.voxel_size, axis="z").axes["z"].k_m2
+    for a, r in sample_pnm.axes.items():
+        assert r.percolates and np.isfinite(r.k_m2) and r.k_m2 > 0, a
+        assert r.pores > 50 and r.throats > r.pores
+        assert r.flux_in_m3s == pytest.approx(r.flux_out_m3s, rel=1e-8)   # mass balance
+    assert 1 / 1.5 < sample_pnm.axes["z"].k_m2 / fd < 1.5
+
+
+def test_floating_pores_and_dead_clusters_do_not_crash(sample):
+    """Isolated pores and dead-end clusters are trimmed (OpenPNM would refuse a
+    clustered network); a solid layer across z gives k_z = 0 cleanly, while x and y
+    still flow."""
+    p = sample.pore.copy()
+    p[:, :, 30:34] = False                   # a solid layer: no path along z
+    p[10:14, 10:14, 31:33] = True            # a floating pore inside it
+    p[40:44, 40:44, 30:32] = True            # a dead cluster hanging from below
+    r = pnm_permeability(p, sample.voxel_size, "all")
+    assert r.axes["z"].k_m2 == 0.0 and not r.axes["z"].percolates
+    assert "does not percolate" in r.axes["z"].message
+    for a in "xy":
+        assert r.axes[a].percolates and r.axes[a].k_m2 > 0
+        assert r.axes[a].trimmed_pores > 0
+    # floating pores in an otherwise open image change nothing
+    q = sample.pore.copy()
+    solid = np.argwhere(~q)
+    rng = np.random.default_rng(0)
+    for i, j, k in solid[rng.choice(len(solid), 40, replace=False)]:
+        if (~q[max(i - 1, 0):i + 2, max(j - 1, 0):j + 2, max(k - 1, 0):k + 2]).all():
+            q[i, j, k] = True                # a one-voxel pore inside solid
+    r2 = pnm_permeability(q, sample.voxel_size, "z")
+    assert r2.axes["z"].k_m2 > 0
+
+
+def test_units_scale_with_voxel_size_squared(sample):
+    """k at 10 um voxels is 100 x k at 1 um by both methods (exact scaling of Stokes
+    flow; 1e-6 covers the solver tolerance and float rounding)."""
+    sub = sample.pore[:32, :32, :32]
+    k = {}
+    for h in (1e-6, 1e-5):
+        k[h] = (permeability(sub, h, axis="z", rtol=1e-9).axes["z"].k_m2,
+                pnm_permeability(sub, h, "z").axes["z"].k_m2)
+    assert k[1e-5][0] / k[1e-6][0] == pytest.approx(100, rel=1e-6)
+    assert k[1e-5][1] / k[1e-6][1] == pytest.approx(100, rel=1e-6)
+
+
+def test_all_solid_and_bad_model(sample):
+    from voxperm.io import ImageError
+    with pytest.raises(ImageError, match="no pore voxels"):
+        pnm_permeability(np.zeros((8, 8, 8), bool), 1e-6)
+    with pytest.raises(ValueError, match="size-factor model"):
+        pnm_permeability(sample.pore, sample.voxel_size, "z", model="bricks")
+
+
+def test_cli_pnm_json_and_vtk(tmp_path, capsys):
+    js = tmp_path / "pnm.json"
+    rc = main(["pnm", str(SAMPLE), "--axis", "z", "--json", str(js), "--vtk", str(tmp_path / "s")])
+    assert rc == 0
+    d = json.loads(js.read_text())
+    z = d["axes"]["z"]
+    for key in ("k_m2", "k_mD", "seconds", "pores", "throats"):
+        assert key in z
+    assert z["k_mD"] == pytest.approx(z["k_m2"] / 9.869233e-16)
+    # the network file is valid VTK XML whose arrays have the declared sizes
+    root = ET.parse(tmp_path / "s_network.vtp").getroot()
+    piece = root.find("PolyData/Piece")
+    npts, nlines = int(piece.get("NumberOfPoints")), int(piece.get("NumberOfLines"))
+    pts = base64.b64decode(piece.find("Points/DataArray").text)
+    assert int(np.frombuffer(pts[:8], np.uint64)[0]) == npts * 3 * 8
+    assert npts >= z["pores"] and nlines >= z["throats"]   # the whole network, trimmed pores too
+    names = [a.get("Name") for a in piece.find("PointData")]
+    assert "pressure_z" in names and "diameter" in names
+    assert (tmp_path / "s_image.vti").exists()
+    assert main(["pnm", str(tmp_path / "missing.h5")]) == 2
+
+
+def test_compare_prints_both_methods(capsys):
+    rc = main(["compare", str(SAMPLE), "--axis", "z", "--no-isolate"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "FD (MAC)" in out and "PNM (snow2" in out and "PNM / FD =" in out
+
+
+def test_compare_isolated_refine(sample):
+    """Each method in its own process: own time and peak memory; with --refine 2 the
+    FD extrapolation is the reference of the differences."""
+    sub = sample.pore[:24, :24, :24]
+    c = compare(sub, sample.voxel_size, "z", refine=2, isolate=True)
+    names = [r.method for r in c.rows]
+    assert names[:3] == ["FD (MAC) x1 voxels", "FD (MAC) x2 voxels", "FD extrapolated"]
+    assert names[3].startswith("PNM")
+    assert c.reference == "FD extrapolated"
+    for r in c.rows:
+        assert r.seconds > 0 and np.isfinite(r.k_m2)
+    assert c.rows[2].difference == 0.0
+    assert all(r.peak_memory_mb > 50 for r in c.rows if np.isfinite(r.peak_memory_mb))
+    assert 0.3 < c.ratio_pnm_fd < 3
+
+
+@pytest.mark.skipif(not BEREA.exists(), reason="Berea sample not in ../shared")
+def test_berea_pnm_xyz():
+    """The acceptance case: snow2 + StokesFlow on Berea 200^3 along x, y and z; FD gives
+    1539 / 1751 / 1753 mD (README benchmark)."""
+    with np.load(BEREA) as z:
+        pore = z["im"].astype(bool)
+    r = pnm_permeability(pore, 5.345e-6, "all")
+    for a, x in r.axes.items():
+        assert x.percolates and np.isfinite(x.k_m2) and x.k_m2 > 0, a
+        assert 300 < x.k_mD < 8000, (a, x.k_mD)

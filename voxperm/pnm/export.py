@@ -1,0 +1,79 @@
+"""Export for ParaView (``.vti`` image and flow field, ``.vtp`` network) and an
+off-screen PNG render.
+
+The files are written without VTK (:mod:`voxperm.io.fields`).  The PNG needs
+pyvista (``viz`` extra) and an OpenGL context: on a headless Linux machine
+either a virtual display (``Xvfb``; pyvista's ``start_xvfb()``) or a VTK build
+with off-screen OSMesa/EGL support (the ``vtk-osmesa`` wheel, or conda's
+``vtk`` with ``osmesa``).  :func:`render_png` says which is missing.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..io.fields import write_image_vti, write_network_vtp
+
+__all__ = ["export_vtk", "render_png"]
+
+
+def export_vtk(prefix, pore, voxel_size, origin=(0.0, 0.0, 0.0), pnm=None, fields=None) -> list:
+    """Write ``PREFIX_image.vti`` (pore image; with ``fields`` = {axis:
+    {velocity, pressure}} from the FD solver, the flow of each axis too) and,
+    with ``pnm`` (a :class:`~voxperm.pnm.PNMResult` made with
+    ``keep_network=True``), ``PREFIX_network.vtp`` (pores as points with
+    diameter and the pressure of each solved axis, throats as lines).
+
+    Returns the paths written.
+    """
+    prefix = Path(prefix)
+    prefix.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {}
+    for axis, fl in (fields or {}).items():
+        arrays[f"velocity_{axis}"] = fl["velocity"]
+        arrays[f"pressure_{axis}"] = np.nan_to_num(fl["pressure"])
+    out = [write_image_vti(prefix.with_name(prefix.name + "_image.vti"), pore, voxel_size, origin, arrays)]
+    if pnm is not None:
+        pn = pnm.network
+        if pn is None:
+            raise ValueError("the PNM result holds no network: call pnm_permeability(..., keep_network=True)")
+        # PoreSpy's coordinates include its boundary pad: shift them into the image frame
+        pad = np.array([3.0 * voxel_size[a] if f"pore.{'xyz'[a]}min" in pn else 0.0 for a in range(3)])
+        pdata = {"diameter": pn["pore.diameter"], "volume": pn["pore.volume"],
+                 "boundary": pn["pore.boundary"] if "pore.boundary" in pn else np.zeros(pn.Np)}
+        pdata.update({f"pressure_{a}": p for a, p in pnm.pressures.items()})
+        tdata = {"diameter": pn["throat.diameter"],
+                 "hydraulic_size_factor": pn["throat.hydraulic_size_factors"][:, 1]
+                 if np.ndim(pn["throat.hydraulic_size_factors"]) == 2 else pn["throat.hydraulic_size_factors"]}
+        out.append(write_network_vtp(prefix.with_name(prefix.name + "_network.vtp"),
+                                     pn["pore.coords"] - pad + np.asarray(origin), pn["throat.conns"],
+                                     pdata, tdata))
+    return out
+
+
+def render_png(path, pore, voxel_size, network_vtp=None, size=(900, 700)) -> Path:
+    """Off-screen PNG of the solid surface (and the network, from a ``.vtp``)."""
+    try:
+        import pyvista as pv
+    except ImportError:
+        raise ImportError('rendering needs pyvista: pip install -e ".[viz]"') from None
+    grid = pv.ImageData(dimensions=np.array(pore.shape) + 1, spacing=voxel_size)
+    grid.cell_data["solid"] = (~np.asarray(pore, bool)).ravel(order="F").astype(np.uint8)
+    try:
+        pl = pv.Plotter(off_screen=True, window_size=size)
+        solid = grid.threshold(0.5, scalars="solid")
+        pl.add_mesh(solid.extract_surface(), color="tan", opacity=0.35)
+        if network_vtp is not None:
+            net = pv.read(str(network_vtp))
+            pl.add_mesh(net, color="steelblue", line_width=2)
+            pl.add_mesh(net.glyph(geom=pv.Sphere(radius=0.5 * voxel_size[0] * 2), scale=False),
+                        color="navy")
+        pl.show_axes()
+        pl.screenshot(str(path))
+        pl.close()
+    except Exception as e:
+        raise RuntimeError(f"off-screen rendering failed ({e.__class__.__name__}: {e}); on a headless "
+                           "machine run under Xvfb (pyvista.start_xvfb()) or install a VTK with "
+                           "OSMesa/EGL (pip install vtk-osmesa)") from None
+    return Path(path)
