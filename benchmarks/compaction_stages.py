@@ -1,8 +1,12 @@
 """Staged compaction benchmark: the 17 stages 0-16 MPa of a mixed bed.
 
-Pluviates (or reads with --packing) a bed of plate-shaped, elongated and
-spherical grains (examples/pack_mixed_shapes.toml, with --n-particles grains),
-then runs `voxperm compact` stages 0:16:1 and prints the time of every stage.
+Makes (or reads with --packing) a bed of plate-shaped, elongated and spherical
+grains (examples/pack_mixed_shapes.toml, with --n-particles grains), then runs
+`voxperm compact` stages 0:16:1 and prints the time of every stage.
+
+The bed is made by a dry, locally damped drop (the same engine, as in
+dem_throughput.py): a wet pluviation of 5k mixed clumps ran for over 35 min
+without settling on this machine.  --wet uses the config's water pluviation.
 Target (issue 4, this 2-core machine): the whole loading of 5k grains in under
 15 minutes.
 
@@ -32,6 +36,7 @@ def main():
     ap.add_argument("--packing")
     ap.add_argument("--out", default="/tmp/voxperm_bench_stages.h5")
     ap.add_argument("--json")
+    ap.add_argument("--wet", action="store_true", help="pluviate in water as the config says")
     args = ap.parse_args()
     if args.packing:
         pk = read_packing(args.packing)
@@ -41,13 +46,16 @@ def main():
         scale = (args.n_particles / cfg.n_particles) ** 0.5
         cfg = replace(cfg, n_particles=args.n_particles,
                       box_size=tuple(b * scale for b in cfg.box_size))
+        if not args.wet:
+            cfg = replace(cfg, fluid=None, density_scaling=1.0, local_damping=0.7, max_time=0.06)
         t = time.perf_counter()
         res = pluviate(cfg, progress=False)
         t_pack = time.perf_counter() - t
         s = res.simulation
         path = Path(args.out).with_suffix(".bed.h5")
         write_packing(path, res.assembly, s.lo, s.hi, s.periodic, s.walls, cfg.to_dict(), res.stats)
-        print(f"pluviation of {args.n_particles} mixed grains: {t_pack:.0f} s, settled={res.settled}",
+        print(f"{'wet pluviation' if args.wet else 'dry damped drop'} of {args.n_particles} mixed "
+              f"grains ({res.assembly.n_pebbles} pebbles): {t_pack:.0f} s, settled={res.settled}",
               flush=True)
         pk = read_packing(path)
     t0 = time.perf_counter()

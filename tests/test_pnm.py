@@ -142,3 +142,14 @@ def test_berea_pnm_xyz():
     for a, x in r.axes.items():
         assert x.percolates and np.isfinite(x.k_m2) and x.k_m2 > 0, a
         assert 300 < x.k_mD < 8000, (a, x.k_mD)
+
+
+def test_high_porosity_fibres_positive_k():
+    """FiberForm (porosity 0.84): OpenPNM's conduit lengths go negative where large pores
+    overlap; those segments are clipped to zero length (counted), so every k is positive
+    and finite instead of negative (it was -6e6 mD along y before the clip)."""
+    im = read_image(ROOT / "data" / "fiberform_64.npz")
+    r = pnm_permeability(im.pore, im.voxel_size, "all")
+    for a, x in r.axes.items():
+        assert x.percolates and np.isfinite(x.k_m2) and x.k_m2 > 0, a
+    assert sum(x.clipped_conduits for x in r.axes.values()) > 0

@@ -19,7 +19,10 @@ The recipe (:func:`pnm_permeability`):
    a cluster that touches both the inlet and the outlet are trimmed (isolated
    pores and dead clusters carry no flow, and OpenPNM refuses a clustered
    network); no such cluster means k = 0;
-4. ``StokesFlow`` with the same pressures, viscosity and the same length and
+4. conduit segments that OpenPNM's length model makes negative (strongly
+   overlapping pores, common at high porosity) get zero length instead of a
+   negative conductance (:func:`clip_size_factors`; the count is reported);
+5. ``StokesFlow`` with the same pressures, viscosity and the same length and
    area convention as the FD solver: ``k = Q mu L / (A dP)``, L the image
    length along the axis and A the image cross-section.
 
@@ -74,6 +77,7 @@ class PNMAxis:
     pores: int
     throats: int
     trimmed_pores: int
+    clipped_conduits: int = 0
     flux_in_m3s: float = 0.0
     flux_out_m3s: float = 0.0
     message: str = ""
@@ -128,9 +132,33 @@ def extract_network(pore, voxel_size, axes=("x", "y", "z"), model: str = DEFAULT
     pn["throat.diameter"] = pn["throat.inscribed_diameter"]
     pn["throat.spacing"] = pn["throat.total_length"]
     pn.add_model(propname="throat.hydraulic_size_factors",
-                 model=getattr(op.models.geometry.hydraulic_size_factors, model))
+                 model=getattr(op.models.geometry.hydraulic_size_factors, model), regen_mode="deferred")
     pn.regenerate_models()
+    clip_size_factors(pn)
     return pn, time.perf_counter() - t
+
+
+def clip_size_factors(pn) -> int:
+    """Make every conduit segment's hydraulic size factor positive.
+
+    Where two pores overlap strongly (large pores, short spacing: high-porosity
+    media) OpenPNM's conduit-length models can give a segment a negative
+    length, hence a negative size factor and a negative conductance.  Such a
+    segment is given zero length -- no resistance, size factor +inf -- which is
+    the nearest admissible geometry.  Returns the number of conduits changed
+    (also stored as ``throat.size_factor_clipped``).
+    """
+    S = np.array(pn["throat.hydraulic_size_factors"], dtype=float, copy=True)
+    bad = ~(np.isfinite(S) & (S > 0))
+    S[bad] = np.inf
+    if np.isinf(S).all(axis=1).any():
+        raise ValueError("a conduit has no positive segment length: the network geometry is "
+                         "degenerate; try another --model")
+    # models stay as they are, but the stored values are the clipped ones
+    pn.models.pop("throat.hydraulic_size_factors@all", None)
+    pn["throat.hydraulic_size_factors"] = S
+    pn["throat.size_factor_clipped"] = bad.any(axis=1)
+    return int(bad.any(axis=1).sum())
 
 
 def _spanning(pn, inlet, outlet, allowed):
@@ -229,7 +257,10 @@ def pnm_permeability(pore, voxel_size, axis="z", *, model: str = DEFAULT_MODEL,
             pfull = np.full(pn.Np, np.nan)
             pfull[np.flatnonzero(keep)] = sf["pore.pressure"]
             pressures[name] = pfull
+        clipped = int(np.sum(net["throat.size_factor_clipped"]))
         out[name] = PNMAxis(name, float(k), float(k / MD), True, t_ext + flow, t_ext, flow,
-                            int(net.Np), int(net.Nt), n_trim, q_in, -q_out)
+                            int(net.Np), int(net.Nt), n_trim, clipped, q_in, -q_out,
+                            message=f"{clipped} conduits had negative segment lengths (overlapping "
+                                    "pores); set to zero" if clipped else "")
     return PNMResult(pore.shape, vs, float(pore.mean()), model, out, float(viscosity), float(p_in),
                      float(p_out), network=pn if keep_network else None, pressures=pressures)
