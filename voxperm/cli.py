@@ -453,7 +453,7 @@ def cmd_pnm(args):
 
     im = _read(args)
     res = pnm_permeability(im.pore, im.voxel_size, axis=args.axis, model=args.model,
-                           viscosity=args.viscosity, keep_network=bool(args.vtk))
+                           viscosity=args.viscosity, keep_network=bool(args.vtk or args.png))
     print(f"image {im.source}  shape {'x'.join(map(str, im.shape))}  voxel {im.voxel_size[0]:.4g} m  "
           f"porosity {im.porosity:.4f}  PNM: snow2 + OpenPNM StokesFlow ({args.model})")
     print(f"{'axis':4} {'perc':>4} {'k (mD)':>12} {'k (m2)':>11} {'pores':>7} {'throats':>7} "
@@ -467,10 +467,19 @@ def cmd_pnm(args):
         d = res.to_dict()
         d["source"] = im.source
         _write_json(args.json, d)
-    if args.vtk:
-        from .pnm.export import export_vtk
-        for p in export_vtk(args.vtk, im.pore, im.voxel_size, im.origin, pnm=res):
-            print(f"wrote {p}")
+    if args.vtk or args.png:
+        import tempfile
+
+        from .pnm.export import export_vtk, render_png
+        with tempfile.TemporaryDirectory() as tmp:
+            prefix = args.vtk or str(Path(tmp) / "pnm")
+            paths = export_vtk(prefix, im.pore, im.voxel_size, im.origin, pnm=res)
+            if args.vtk:
+                for p in paths:
+                    print(f"wrote {p}")
+            if args.png:
+                render_png(args.png, im.pore, im.voxel_size, paths[-1])
+                print(f"wrote {args.png}")
     return 0
 
 
@@ -605,6 +614,7 @@ def build_parser() -> argparse.ArgumentParser:
     n.add_argument("--json", help="write the result as JSON (the schema of voxperm solve)")
     n.add_argument("--vtk", metavar="PREFIX",
                    help="write PREFIX_image.vti and PREFIX_network.vtp (with pore pressures) for ParaView")
+    n.add_argument("--png", help="off-screen render of solid and network (pyvista, viz extra)")
     n.set_defaults(func=cmd_pnm)
 
     m = sub.add_parser("compare", help="FD (MAC Stokes) and PNM on the same image: k, difference, "
@@ -637,7 +647,8 @@ def main(argv=None) -> int:
     except ConvergenceError as e:
         print(f"voxperm: error: {e}", file=sys.stderr)
         return 3
-    except (ImageError, GrainsError, PackingError, ValueError, OSError, KeyError, ImportError) as e:
+    except (ImageError, GrainsError, PackingError, ValueError, OSError, KeyError, ImportError,
+            RuntimeError) as e:
         print(f"voxperm: error: {e}", file=sys.stderr)
         return 2
 

@@ -63,11 +63,15 @@ def render_png(path, pore, voxel_size, network_vtp=None, size=(900, 700)) -> Pat
     try:
         pl = pv.Plotter(off_screen=True, window_size=size)
         solid = grid.threshold(0.5, scalars="solid")
-        pl.add_mesh(solid.extract_surface(), color="tan", opacity=0.35)
+        try:
+            surf = solid.extract_surface(algorithm="dataset_surface")
+        except TypeError:          # pyvista before the algorithm keyword
+            surf = solid.extract_surface()
+        pl.add_mesh(surf, color="tan", opacity=0.35)
         if network_vtp is not None:
             net = pv.read(str(network_vtp))
             pl.add_mesh(net, color="steelblue", line_width=2)
-            pl.add_mesh(net.glyph(geom=pv.Sphere(radius=0.5 * voxel_size[0] * 2), scale=False),
+            pl.add_mesh(net.glyph(geom=pv.Sphere(radius=voxel_size[0]), scale=False, orient=False),
                         color="navy")
         pl.show_axes()
         pl.screenshot(str(path))
