@@ -1,5 +1,5 @@
 """Command-line interface: ``voxperm solve``, ``info``, ``pack``, ``compact``,
-``rasterize``, ``solve-packing``, ``pnm`` and ``compare``.
+``rasterize``, ``solve-packing``, ``pnm``, ``compare`` and ``study``.
 
 Exit codes: 0 success (a non-percolating image is a success with k = 0),
 2 bad input or usage, 3 numerical failure (the solver did not converge, the DEM
@@ -500,6 +500,21 @@ def cmd_compare(args):
     return 0
 
 
+def cmd_study(args):
+    from .study import load_study, run_study
+
+    cfg = load_study(args.config, quick=args.quick)
+    summary = run_study(cfg, args.out, resume=args.resume, scheduler=args.scheduler,
+                        workers=args.workers, progress=not args.quiet)
+    print((Path(args.out) / "report.md").read_text())
+    failed = summary.get("failed_tasks") or {}
+    if failed:
+        print(f"voxperm: error: {len(failed)} tasks failed (see {Path(args.out) / 'failures.json'}); "
+              "rerun with --resume", file=sys.stderr)
+        return 3
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -631,11 +646,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run both methods in this process (peak memory then is the shared one)")
     m.add_argument("--json", help="write the comparison as JSON")
     m.set_defaults(func=cmd_compare)
+
+    st = sub.add_parser("study", help="the paper's study: pluviation, compaction, images, k along "
+                        "x, y, z per stage, anisotropy fit, report")
+    st.add_argument("config", help="study TOML (examples/paper_homogeneous.toml, paper_shenhu.toml)")
+    st.add_argument("--out", required=True, help="study folder (every intermediate lands here)")
+    st.add_argument("--quick", action="store_true", help="the config's reduced [quick] version")
+    st.add_argument("--resume", action="store_true", help="compute only what DIR lacks")
+    st.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (default: an "
+                    "embedded LocalCluster)")
+    st.add_argument("--workers", type=int, help="LocalCluster workers (default: CPU count; 0: run "
+                    "the tasks in this process, no Dask)")
+    st.add_argument("--quiet", action="store_true", help="no progress bars")
+    st.set_defaults(func=cmd_study)
     return p
 
 
 def main(argv=None) -> int:
     from .io import ImageError
+    from .dem.config import ConfigError
     from .io.packing import PackingError
     from .raster import GrainsError
     from .stokes import ConvergenceError
@@ -647,8 +676,8 @@ def main(argv=None) -> int:
     except ConvergenceError as e:
         print(f"voxperm: error: {e}", file=sys.stderr)
         return 3
-    except (ImageError, GrainsError, PackingError, ValueError, OSError, KeyError, ImportError,
-            RuntimeError) as e:
+    except (ImageError, GrainsError, PackingError, ConfigError, ValueError, OSError, KeyError,
+            ImportError, RuntimeError) as e:
         print(f"voxperm: error: {e}", file=sys.stderr)
         return 2
 

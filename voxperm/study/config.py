@@ -1,0 +1,129 @@
+"""Study configuration: a pack config plus ``[study]`` (and ``[quick]``) tables.
+
+A study TOML is a ``voxperm pack`` config (seed, n_particles, [box],
+[material], [fluid], [integration], [stop], [[class]]) with two more tables::
+
+    [study]
+    name = "paper_homogeneous"
+    stresses_mpa = "0"            # "0:16:1" or a list; "0" = no compaction
+    packing = "bed.h5"            # optional: start from this packing, skip pluviation
+    cube = 30e-6                  # central cube edge (m)
+    margin = 35e-6                # least distance to walls and surface (m)
+    voxels_per_diameter = 30      # or voxel_size = 0.3e-6
+    draw = "ellipsoid"            # or "pebbles"
+    axes = ["x", "y", "z"]
+    rtol = 1e-6
+    viscosity = 1e-3
+    pnm = false                   # also the pore-network permeability
+    youngs_modulus = 7e10         # compaction stiffness (kn = pi E r)
+    max_steps_per_stage = 400000
+
+    [quick]                       # overrides for --quick (CI-sized runs)
+    n_particles = 400
+    box_size = [60e-6, 60e-6]
+    voxels_per_diameter = 8
+    ...
+
+``[quick]`` may override any ``[study]`` key and ``n_particles``, ``seed``,
+``box_size``, ``release_height``, ``periodic``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+from ..dem.config import ConfigError, PackConfig, parse_config
+
+__all__ = ["StudyConfig", "load_study", "ConfigError"]
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    name: str
+    pack: PackConfig
+    stresses_mpa: tuple = (0.0,)
+    packing: str | None = None
+    cube: float = 30e-6
+    margin: float = 35e-6
+    voxels_per_diameter: float | None = 30.0
+    voxel_size: float | None = None
+    draw: str = "ellipsoid"
+    axes: tuple = ("x", "y", "z")
+    rtol: float = 1e-6
+    viscosity: float = 1e-3
+    pnm: bool = False
+    youngs_modulus: float = 7e10
+    max_steps_per_stage: int = 400_000
+    solve_threads: int = 1
+    source: str = ""
+    notes: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "pack"}
+        d["pack"] = self.pack.to_dict()
+        return d
+
+
+_STUDY_KEYS = {f.name for f in fields(StudyConfig)} - {"pack", "source", "notes", "name"} | {"name"}
+_QUICK_PACK = {"n_particles", "seed", "box_size", "release_height", "periodic"}
+
+
+def _stresses(v):
+    from ..dem.compaction import parse_stresses
+
+    if isinstance(v, (list, tuple)):
+        return tuple(float(x) for x in v)
+    return tuple(parse_stresses(str(v)))
+
+
+def load_study(path, quick: bool = False) -> StudyConfig:
+    """Read a study TOML (``quick``: apply its ``[quick]`` table)."""
+    try:
+        import tomllib
+    except ImportError:  # Python < 3.11
+        import tomli as tomllib
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"study config not found: {p}")
+    try:
+        data = tomllib.loads(p.read_text())
+    except Exception as e:
+        raise ConfigError(f"{p}: not valid TOML ({e})") from None
+    study = dict(data.pop("study", {}))
+    q = dict(data.pop("quick", {}))
+    bad = set(study) - _STUDY_KEYS
+    if bad:
+        raise ConfigError(f"{p}: unknown keys in [study]: {sorted(bad)}; allowed: {sorted(_STUDY_KEYS)}")
+    bad = set(q) - _STUDY_KEYS - _QUICK_PACK
+    if bad:
+        raise ConfigError(f"{p}: unknown keys in [quick]: {sorted(bad)}")
+    pack = parse_config(data, base_dir=p.parent)
+    if quick:
+        for k in ("n_particles", "seed"):
+            if k in q:
+                pack = replace(pack, **{k: int(q.pop(k))})
+        if "box_size" in q:
+            pack = replace(pack, box_size=tuple(float(v) for v in q.pop("box_size")))
+        if "release_height" in q:
+            pack = replace(pack, release_height=float(q.pop("release_height")))
+        if "periodic" in q:
+            pack = replace(pack, periodic=bool(q.pop("periodic")))
+        study.update(q)
+    kw = dict(name=str(study.pop("name", p.stem)), pack=pack, source=str(p))
+    if "stresses_mpa" in study:
+        kw["stresses_mpa"] = _stresses(study.pop("stresses_mpa"))
+    if "axes" in study:
+        kw["axes"] = tuple(str(a) for a in study.pop("axes"))
+        if not set(kw["axes"]) <= {"x", "y", "z"}:
+            raise ConfigError(f"{p}: [study] axes must be among x, y, z")
+    if "packing" in study:
+        pk = Path(study.pop("packing"))
+        kw["packing"] = str(pk if pk.is_absolute() else (p.parent / pk))
+    kw.update(study)
+    if kw.get("voxel_size") is not None and "voxels_per_diameter" not in study:
+        kw["voxels_per_diameter"] = None
+    cfg = StudyConfig(**kw)
+    if cfg.stresses_mpa[0] != 0.0:
+        raise ConfigError(f"{p}: stresses_mpa must start at 0 (the pluviated bed)")
+    return cfg

@@ -1,0 +1,264 @@
+"""The study pipeline: pluviation -> compaction -> images -> Stokes solves -> analysis.
+
+Every intermediate lands in the study folder, and every step is skipped when
+its output is already there, so a rerun (``--resume``) only computes what is
+missing::
+
+    DIR/packing.h5                 the pluviated bed (or a copy of [study] packing)
+    DIR/stages.h5                  compaction stages (/stages/NNN), voxperm compact's file
+    DIR/stages.json                the stage records
+    DIR/images/stage_NNN.h5        central cube of each stage (+ .json: porosities)
+    DIR/solves/stage_NNN_A.json    FD permeability of stage NNN along axis A
+    DIR/failures.json              the tasks that failed and why (when any did)
+    DIR/summary.json, report.md, fig_*.png
+
+The per-stage rasterisations and the (stage, axis) solves are independent
+tasks.  They run on Dask (:func:`run_tasks`): an embedded
+``LocalCluster`` sized to the machine by default, or the cluster at
+``scheduler``; ``workers=0`` runs them in this process, one after the other.
+Each solve sets the solver's thread count to ``solve_threads`` (default 1),
+so a serial run and a Dask run give the same numbers bit for bit.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+__all__ = ["run_study", "task_image", "task_solve", "run_tasks"]
+
+
+def _write_json(path, data):
+    from ..io.images import atomic_path
+
+    path = Path(path)
+    tmp = atomic_path(path)
+    try:
+        tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+# -- tasks (module-level functions: Dask ships them to the workers) -----------------------
+def task_image(stages_file, stage, out, params: dict) -> str:
+    """Rasterise the central cube of one stage into ``out`` (skipped if present)."""
+    out = Path(out)
+    if out.exists() and out.with_suffix(".json").exists():
+        return str(out)
+    import warnings
+
+    from ..raster.sample import image_packing, write_raster
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        pim = image_packing(stages_file, stage=stage, **params)
+    write_raster(out, pim)
+    s = pim.summary()
+    _write_json(out.with_suffix(".json"), {k: s[k] for k in ("shape", "voxel_size_m", "box_lo_m",
+                                                              "box_hi_m", "porosity_image",
+                                                              "porosity_geometric", "seconds")
+                                           if k in s})
+    return str(out)
+
+
+def task_solve(image, axis, out, params: dict, threads: int = 1, pnm: bool = False) -> str:
+    """FD permeability of ``image`` along ``axis`` into ``out`` (skipped if present)."""
+    out = Path(out)
+    if out.exists():
+        return str(out)
+    import numba
+
+    from ..io import read_image
+    from ..stokes import permeability
+
+    im = read_image(image)
+    old = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    try:
+        t = time.perf_counter()
+        res = permeability(im.pore, im.voxel_size, axis=axis, **params)
+        d = res.to_dict()
+        d["wall_seconds"] = time.perf_counter() - t
+    finally:
+        numba.set_num_threads(old)
+    if pnm:
+        from ..pnm import pnm_permeability
+        d["pnm"] = pnm_permeability(im.pore, im.voxel_size, axis,
+                                    viscosity=params.get("viscosity", 1e-3)).to_dict()["axes"][axis]
+    d["image"] = str(image)
+    _write_json(out, d)
+    return str(out)
+
+
+def run_tasks(jobs, scheduler=None, workers=None, progress=None):
+    """Run ``jobs``, a list of ``(key, fn, args, deps)``: ``fn(*args)`` runs
+    after the jobs named in ``deps``.  Returns ``(results, failures)``, dicts by
+    key; a failed job's dependants are not run and are reported as failed.
+
+    ``workers=0`` runs in this process; otherwise Dask (an embedded
+    ``LocalCluster`` with ``workers`` single-threaded workers, default the CPU
+    count, or the cluster at ``scheduler``).
+    """
+    results, failures = {}, {}
+    if workers == 0 and scheduler is None:
+        for key, fn, args, deps in jobs:
+            bad = [d for d in deps if d in failures]
+            if bad:
+                failures[key] = f"skipped: {bad[0]} failed"
+                continue
+            try:
+                results[key] = fn(*args)
+            except Exception as e:
+                failures[key] = f"{e.__class__.__name__}: {e}"
+            if progress:
+                progress(key)
+        return results, failures
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise ImportError('Dask is needed for parallel studies: pip install -e ".[study]" '
+                          "(or pass --workers 0 to run the tasks one by one)") from None
+    cluster = None
+    if scheduler is None:
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        futs = {}
+        for key, fn, args, deps in jobs:
+            dep_futs = [futs[d] for d in deps if d in futs]
+            futs[key] = client.submit(_after, fn, args, dep_futs, key=key, pure=False, retries=2)
+        for fut in as_completed(list(futs.values())):
+            key = fut.key
+            try:
+                results[key] = fut.result()
+            except Exception as e:
+                failures[key] = f"{e.__class__.__name__}: {e}"
+            if progress:
+                progress(key)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return results, failures
+
+
+def _after(fn, args, _deps):
+    """Run ``fn(*args)``; ``_deps`` (results of earlier tasks) only order it."""
+    return fn(*args)
+
+
+# -- the pipeline --------------------------------------------------------------------------
+def _stage_name(i):
+    return f"{i:03d}"
+
+
+def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=None,
+              progress: bool = True, log=print) -> dict:
+    """Run a study (``cfg`` a :class:`~voxperm.study.config.StudyConfig`) into
+    ``out_dir``; returns the summary (also DIR/summary.json)."""
+    from ..dem.compaction import CompactionConfig, compact
+    from ..dem.pluviation import pluviate
+    from ..io.packing import read_packing, write_packing
+    from .report import analyse, write_report
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "images").mkdir(exist_ok=True)
+    (out / "solves").mkdir(exist_ok=True)
+    cfg_json = out / "study.json"
+    if cfg_json.exists() and resume:
+        old = json.loads(cfg_json.read_text())
+        if old.get("config") != json.loads(json.dumps(cfg.to_dict(), default=float)):
+            raise ValueError(f"{out} holds a study made with another config: use another --out "
+                             "or drop --resume to start over")
+    elif any(out.iterdir()) and not resume and (out / "study.json").exists():
+        raise ValueError(f"{out} already holds a study: pass --resume to continue it or choose "
+                         "another --out")
+    _write_json(cfg_json, dict(config=cfg.to_dict()))
+    times = {}
+    # 1. packing
+    pack_path = out / "packing.h5"
+    t = time.perf_counter()
+    if not pack_path.exists():
+        if cfg.packing:
+            pk = read_packing(cfg.packing)
+            write_packing(pack_path, pk.assembly, pk.lo, pk.hi, pk.periodic, pk.walls, pk.config,
+                          pk.stats, pk.log)
+            log(f"packing: copied {cfg.packing}")
+        else:
+            res = pluviate(cfg.pack, progress=progress)
+            s = res.simulation
+            write_packing(pack_path, res.assembly, s.lo, s.hi, s.periodic, s.walls,
+                          cfg.pack.to_dict(), res.stats, res.log, seed=cfg.pack.seed)
+            log(f"pluviation: {cfg.pack.n_particles} grains, settled={res.settled}, "
+                f"{time.perf_counter() - t:.0f} s")
+            if not res.settled:
+                raise RuntimeError("the pluviation did not settle within its max_time; raise "
+                                   "[stop] max_time in the config and rerun with --resume")
+    times["pluviation_s"] = time.perf_counter() - t
+    # 2. compaction
+    t = time.perf_counter()
+    stages_path = out / "stages.h5"
+    ccfg = CompactionConfig(stresses_mpa=tuple(cfg.stresses_mpa), youngs_modulus=cfg.youngs_modulus,
+                            max_steps_per_stage=cfg.max_steps_per_stage)
+    records = compact(str(pack_path), ccfg, str(stages_path), resume=stages_path.exists(),
+                      progress=progress)
+    _write_json(out / "stages.json", records)
+    times["compaction_s"] = time.perf_counter() - t
+    log(f"compaction: {len(records)} stages, {times['compaction_s']:.0f} s")
+    # 3.-4. images and solves as tasks
+    t = time.perf_counter()
+    img_params = dict(cube=cfg.cube, margin=cfg.margin, voxel_size=cfg.voxel_size,
+                      voxels_per_diameter=cfg.voxels_per_diameter, draw=cfg.draw)
+    solve_params = dict(rtol=cfg.rtol, viscosity=cfg.viscosity)
+    jobs = []
+    for i in range(len(records)):
+        img = out / "images" / f"stage_{_stage_name(i)}.h5"
+        ikey = f"image-{_stage_name(i)}"
+        jobs.append((ikey, task_image, (str(stages_path), i, str(img), img_params), []))
+        for a in cfg.axes:
+            sj = out / "solves" / f"stage_{_stage_name(i)}_{a}.json"
+            jobs.append((f"solve-{_stage_name(i)}-{a}", task_solve,
+                         (str(img), a, str(sj), solve_params, cfg.solve_threads, cfg.pnm), [ikey]))
+    todo = [j for j in jobs if not _done(j)]
+    log(f"tasks: {len(jobs)} ({len(jobs) - len(todo)} already done)")
+    bar = None
+    if progress and todo:
+        from tqdm import tqdm
+        bar = tqdm(total=len(todo), unit="task", desc="images and solves")
+    _, failures = run_tasks(todo, scheduler=scheduler, workers=workers,
+                            progress=(lambda k: bar.update(1)) if bar else None)
+    if bar:
+        bar.close()
+    times["tasks_s"] = time.perf_counter() - t
+    if failures:
+        _write_json(out / "failures.json", failures)
+        for k, why in failures.items():
+            log(f"task {k} failed: {why}")
+    elif (out / "failures.json").exists():
+        (out / "failures.json").unlink()
+    # 5. analysis
+    t = time.perf_counter()
+    summary = analyse(cfg, out, records)
+    summary["times_s"] = times
+    summary["failed_tasks"] = failures
+    write_report(cfg, out, summary)
+    times["analysis_s"] = time.perf_counter() - t
+    _write_json(out / "summary.json", summary)
+    return summary
+
+
+def _done(job):
+    key, fn, args, _ = job
+    if fn is task_image:
+        p = Path(args[2])
+        return p.exists() and p.with_suffix(".json").exists()
+    return Path(args[2]).exists()
+
