@@ -28,7 +28,8 @@ def quick_h(tmp_path_factory):
 def test_quick_homogeneous_isotropic_and_near_kozeny_carman(quick_h):
     """The reduced section-4.1 case: k_v/k_h within 0.85-1.15 (the paper: 0.97), and k
     within a factor 1.5 of Kozeny-Carman at the cube's porosity (acceptance of the issue;
-    measured 1.03 and 1.22)."""
+    measured k_v/k_h = 0.91 and k/KC = 1.14-1.37 on this seed; a 3-diameter cube of a
+    400-sphere bed gave 0.73, so the quick case uses a 4-diameter cube)."""
     s = json.loads((quick_h / "summary.json").read_text())
     st = s["stages"][0]
     assert st["stress_mpa"] == 0
