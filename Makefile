@@ -37,6 +37,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/solve_scaling.py
 	$(BIN)/python benchmarks/solve_ct.py
 	$(BIN)/python benchmarks/dem_throughput.py
+	$(BIN)/python benchmarks/raster_throughput.py
 
 clean:
 	rm -rf $(VENV) *.egg-info .pytest_cache demo_result.json
