@@ -37,6 +37,9 @@ def main():
     ap.add_argument("--out", default="/tmp/voxperm_bench_stages.h5")
     ap.add_argument("--json")
     ap.add_argument("--wet", action="store_true", help="pluviate in water as the config says")
+    ap.add_argument("--youngs-modulus", type=float, default=7e10,
+                    help="loading stiffness kn = pi E r (default quartz, 7e10 Pa); the mean overlap "
+                         "at 16 MPa is printed so a softer value can be checked (< 1 %% of r)")
     args = ap.parse_args()
     if args.packing:
         pk = read_packing(args.packing)
@@ -67,15 +70,20 @@ def main():
               f"steps {r['steps']:7d}  {r['seconds']:7.1f} s  (total {time.perf_counter() - t0:.0f} s)",
               flush=True)
 
-    recs = compact(pk, CompactionConfig(), args.out, progress=False, on_stage=show)
+    recs = compact(pk, CompactionConfig(youngs_modulus=args.youngs_modulus), args.out, progress=False,
+                   on_stage=show)
     total = time.perf_counter() - t0
-    print(f"\nwhole loading, {len(recs)} stages: {total:.0f} s (target < 900 s)")
+    print(f"\nwhole loading, {len(recs)} stages: {total:.0f} s (target < 900 s); E = "
+          f"{args.youngs_modulus:.3g} Pa, mean overlap at the last stage "
+          f"{recs[-1]['mean_overlap_ratio']:.2%} of r (max {recs[-1]['max_overlap_ratio']:.2%})")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(dict(pluviation_s=t_pack, loading_s=total,
                            stages=[{k: r[k] for k in ("stress_mpa", "wall_stress_mpa", "porosity",
                                                       "mean_inclination_deg", "steps", "seconds",
-                                                      "converged") if k in r} for r in recs]),
+                                                      "converged", "mean_overlap_ratio",
+                                                      "kn_mean") if k in r} for r in recs],
+                           youngs_modulus=args.youngs_modulus),
                       f, indent=2)
     return 0
 

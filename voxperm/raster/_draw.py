@@ -43,6 +43,16 @@ def _last(hi_centre):
     return int(np.floor(hi_centre - 0.5))
 
 
+@nb.njit(cache=True, inline="always")
+def _column(M, dx, dy, cz, nz):
+    """Index range ``k0..k1`` of the voxels of column (dx, dy) whose centres
+    are inside the quadric centred at height ``cz`` (k1 < k0: none)."""
+    z0, z1 = _z_interval(M, dx, dy)
+    if z1 < z0:
+        return 0, -1
+    return max(_first(cz + z0), 0), min(_last(cz + z1), nz - 1)
+
+
 @nb.njit(cache=True, parallel=True)
 def carve(pore, centres, forms, extents):
     """Set ``pore`` False at every voxel centre inside a grain.
@@ -62,12 +72,7 @@ def carve(pore, centres, forms, extents):
         for i in range(i0, i1 + 1):
             dx = i + 0.5 - cx
             for j in range(j0, j1 + 1):
-                dy = j + 0.5 - cy
-                z0, z1 = _z_interval(M, dx, dy)
-                if z1 < z0:
-                    continue
-                k0 = max(_first(cz + z0), 0)
-                k1 = min(_last(cz + z1), nz - 1)
+                k0, k1 = _column(M, dx, j + 0.5 - cy, cz, nz)
                 for k in range(k0, k1 + 1):
                     pore[i, j, k] = False
     return pore
@@ -104,12 +109,7 @@ def count_solid(counts, centres, forms, extents, plane_start, plane_grains, s):
                 if dx * dx > ex * ex:
                     continue
                 for j in range(j0, j1 + 1):
-                    dy = j + 0.5 - cy
-                    z0, z1 = _z_interval(M, dx, dy)
-                    if z1 < z0:
-                        continue
-                    k0 = max(_first(cz + z0), 0)
-                    k1 = min(_last(cz + z1), nzs - 1)
+                    k0, k1 = _column(M, dx, j + 0.5 - cy, cz, nzs)
                     for k in range(k0, k1 + 1):
                         buf[u, j, k] = True
         for j in range(ny):

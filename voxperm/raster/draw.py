@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._draw import carve, count_solid
-from .grains import Grains
+from .grains import Grains, periodic_copies
 
 __all__ = ["Raster", "rasterize", "grid_for_box"]
 
@@ -80,31 +80,6 @@ def grid_for_box(lo, hi, voxel_size):
     return tuple(int(v) for v in n), tuple(float(v) for v in origin)
 
 
-def _periodic_copies(centres, extents, lo, hi, grains):
-    """Indices and shifts of every periodic image of each quadric that reaches
-    the box ``[lo, hi]`` (the quadric itself included)."""
-    n = len(centres)
-    idx = np.arange(n)
-    shift = np.zeros((n, 3))
-    for a in range(3):
-        if not grains.periodic[a]:
-            continue
-        L = grains.hi[a] - grains.lo[a]
-        base = centres[idx, a] + shift[:, a]
-        wrapped = grains.lo[a] + np.mod(base - grains.lo[a], L)
-        shift[:, a] += wrapped - base
-        kmin = np.ceil((lo[a] - wrapped - extents[idx, a]) / L).astype(int)
-        kmax = np.floor((hi[a] - wrapped + extents[idx, a]) / L).astype(int)
-        reps = np.maximum(kmax - kmin + 1, 0)
-        new_idx = np.repeat(idx, reps)
-        new_shift = np.repeat(shift, reps, axis=0)
-        k = np.concatenate([np.arange(a0, a0 + r) for a0, r in zip(kmin, reps)]) if len(reps) \
-            else np.zeros(0, int)
-        new_shift[:, a] += k * L
-        idx, shift = new_idx, new_shift
-    return idx, shift
-
-
 def rasterize(grains: Grains, voxel_size, lo=None, hi=None, *, shape=None, origin=None,
               mode: str = "centre", samples: int = 4, threshold: float = 0.5) -> Raster:
     """Draw grains into a voxel image of the box ``[lo, hi]`` (metres).
@@ -144,7 +119,7 @@ def rasterize(grains: Grains, voxel_size, lo=None, hi=None, *, shape=None, origi
     bhi = origin + np.asarray(shape) * h
     t0 = time.perf_counter()
     centres, forms, extents, _ = grains.quadrics()
-    idx, shift = _periodic_copies(centres, extents, blo, bhi, grains)
+    idx, shift = periodic_copies(centres, extents, blo, bhi, grains)
     c = centres[idx] + shift
     e = extents[idx]
     hit = np.all((c + e >= blo) & (c - e <= bhi), axis=1)

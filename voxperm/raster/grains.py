@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["Grains", "GrainsError", "quat_to_matrix", "read_grains", "read_grain_csv",
-           "grains_from_packing_group", "bed_surface", "sample_box", "SPHERE", "ELLIPSOID", "CLUMP"]
+           "grains_from_packing_group", "bed_surface", "sample_box", "periodic_copies", "SPHERE", "ELLIPSOID", "CLUMP"]
 
 SPHERE, ELLIPSOID, CLUMP = 0, 1, 2
 _KIND_NAMES = {SPHERE: "sphere", ELLIPSOID: "ellipsoid", CLUMP: "clump"}
@@ -337,6 +337,32 @@ def _union_volume(xyzr, samples: int = 200_000, seed: int = 0) -> float:
     for x, y, z, r in xyzr:
         inside |= (p[:, 0] - x) ** 2 + (p[:, 1] - y) ** 2 + (p[:, 2] - z) ** 2 <= r * r
     return float(np.prod(hi - lo) * inside.mean())
+
+
+def periodic_copies(centres, extents, lo, hi, grains: Grains):
+    """``(index, shift)`` of every periodic image of each object (centre, axis
+    half-extents) that reaches the box ``[lo, hi]``, the object itself
+    included; positions are first wrapped into the periodic cell of
+    ``grains``."""
+    centres = np.asarray(centres, float)
+    extents = np.asarray(extents, float)
+    idx = np.arange(len(centres))
+    shift = np.zeros((len(centres), 3))
+    for a in range(3):
+        if not grains.periodic[a]:
+            continue
+        L = grains.hi[a] - grains.lo[a]
+        base = centres[idx, a] + shift[:, a]
+        wrapped = grains.lo[a] + np.mod(base - grains.lo[a], L)
+        shift[:, a] += wrapped - base
+        kmin = np.ceil((lo[a] - wrapped - extents[idx, a]) / L).astype(int)
+        kmax = np.floor((hi[a] - wrapped + extents[idx, a]) / L).astype(int)
+        reps = np.maximum(kmax - kmin + 1, 0)
+        k = np.concatenate([np.arange(a0, a0 + r) for a0, r in zip(kmin, reps)]) if len(reps) \
+            else np.zeros(0, int)
+        idx, shift = np.repeat(idx, reps), np.repeat(shift, reps, axis=0)
+        shift[:, a] += k * L
+    return idx, shift
 
 
 # -- the sample: box, walls, free surface ----------------------------------------------

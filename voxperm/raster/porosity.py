@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._volume import _GL_W, _GL_X, sphere_box_volumes
-from .grains import ELLIPSOID, SPHERE, Grains
+from .grains import ELLIPSOID, SPHERE, Grains, periodic_copies
 
 __all__ = ["GeometricPorosity", "geometric_porosity", "inside_body"]
 
@@ -75,22 +75,7 @@ def _body_copies(g: Grains, lo, hi):
     """(body index, shift) of every body or periodic image whose bounding
     sphere reaches the box."""
     bs = g.bounding_spheres()
-    idx = np.arange(g.n_bodies)
-    shift = np.zeros((g.n_bodies, 3))
-    for a in range(3):
-        if not g.periodic[a]:
-            continue
-        L = g.hi[a] - g.lo[a]
-        base = bs[idx, a] + shift[:, a]
-        wrapped = g.lo[a] + np.mod(base - g.lo[a], L)
-        shift[:, a] += wrapped - base
-        kmin = np.ceil((lo[a] - wrapped - bs[idx, 3]) / L).astype(int)
-        kmax = np.floor((hi[a] - wrapped + bs[idx, 3]) / L).astype(int)
-        reps = np.maximum(kmax - kmin + 1, 0)
-        k = np.concatenate([np.arange(a0, a0 + r) for a0, r in zip(kmin, reps)]) if len(reps) \
-            else np.zeros(0, int)
-        idx, shift = np.repeat(idx, reps), np.repeat(shift, reps, axis=0)
-        shift[:, a] += k * L
+    idx, shift = periodic_copies(bs[:, :3], np.repeat(bs[:, 3:], 3, axis=1), lo, hi, g)
     c = bs[idx, :3] + shift
     R = bs[idx, 3]
     hit = np.all((c + R[:, None] > lo) & (c - R[:, None] < hi), axis=1)
