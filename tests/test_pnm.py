@@ -169,3 +169,21 @@ def test_cli_compare_berea_subcube(capsys):
     assert rc == 0
     out = capsys.readouterr().out
     assert "FD (MAC)" in out and "PNM" in out and "PNM / FD" in out
+
+
+def test_export_image_network_and_fd_velocity(sample, tmp_path):
+    """One call writes the image with the FD velocity and pressure (.vti) and the network
+    with its pore pressures (.vtp), for ParaView."""
+    from voxperm.pnm.export import export_vtk
+
+    sub = sample.pore[:24, :24, :24]
+    fd = permeability(sub, sample.voxel_size, axis="z", return_fields=True)
+    pn = pnm_permeability(sub, sample.voxel_size, "z", keep_network=True)
+    paths = export_vtk(tmp_path / "cube", sub, sample.voxel_size, pnm=pn, fields=fd.fields)
+    assert [p.name for p in paths] == ["cube_image.vti", "cube_network.vtp"]
+    root = ET.parse(paths[0]).getroot()
+    arrays = {a.get("Name"): a for a in root.iter("DataArray")}
+    assert {"pore", "velocity_z", "pressure_z"} <= set(arrays)
+    assert arrays["velocity_z"].get("NumberOfComponents") == "3"
+    raw = base64.b64decode(arrays["velocity_z"].text)
+    assert int(np.frombuffer(raw[:8], np.uint64)[0]) == sub.size * 3 * 8
