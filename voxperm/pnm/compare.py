@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..io.images import check_pore, parse_voxel_size
+from .network import DEFAULT_MODEL
 
 __all__ = ["Comparison", "MethodRow", "compare"]
 
@@ -172,7 +173,8 @@ def compare(pore, voxel_size, axis: str = "z", refine: int = 0, *, isolate: bool
         ref_name = "FD extrapolated"
         rows.append(MethodRow("FD extrapolated", k_ref, k_ref / MD, fd["seconds"], fd["peak_memory_mb"],
                               details=dict(error_estimate=fd["error_estimate"], order=fd["order"])))
-    rows.append(MethodRow(f"PNM (snow2, {pnm_kw.get('model', 'pyramids_and_cuboids') if pnm_kw else 'pyramids_and_cuboids'})",
+    model = (pnm_kw or {}).get("model", DEFAULT_MODEL)
+    rows.append(MethodRow(f"PNM (snow2, {model})",
                           pnm["k_m2"], pnm["k_mD"], pnm["seconds_total"], pnm["peak_memory_mb"],
                           details={k: pnm[k] for k in ("pores", "throats", "trimmed_pores",
                                                        "extraction_seconds", "flow_seconds",

@@ -178,7 +178,7 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
         if old.get("config") != json.loads(json.dumps(cfg.to_dict(), default=float)):
             raise ValueError(f"{out} holds a study made with another config: use another --out "
                              "or drop --resume to start over")
-    elif any(out.iterdir()) and not resume and (out / "study.json").exists():
+    elif cfg_json.exists() and not resume:
         raise ValueError(f"{out} already holds a study: pass --resume to continue it or choose "
                          "another --out")
     _write_json(cfg_json, dict(config=cfg.to_dict()))
