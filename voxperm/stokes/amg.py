@@ -16,20 +16,20 @@ __all__ = ["VCycle"]
 
 
 class _Level:
-    def __init__(self, A, P=None, R=None):
+    def __init__(self, A, P=None, R=None, dtype=np.float64):
         A = A.tocsr()
-        self.A = _csr(A)
-        self.diag = A.diagonal().astype(np.float64)
+        self.A = _csr(A, dtype)
+        self.diag = A.diagonal().astype(dtype)
         self.n = A.shape[0]
-        self.P = None if P is None else _csr(P)
-        self.R = None if R is None else _csr(R)
+        self.P = None if P is None else _csr(P, dtype)
+        self.R = None if R is None else _csr(R, dtype)
         self.nc = None if P is None else P.shape[1]
-        self.tmp = np.empty(self.n)
+        self.tmp = np.empty(self.n, dtype)
 
 
-def _csr(M):
+def _csr(M, dtype=np.float64):
     M = M.tocsr()
-    return (M.indptr, M.indices, np.asarray(M.data, dtype=np.float64))
+    return (M.indptr, M.indices, np.asarray(M.data, dtype=dtype))
 
 
 class VCycle:
@@ -43,33 +43,48 @@ class VCycle:
         Size of the coarsest level, solved directly.
     """
 
-    def __init__(self, M, max_coarse: int = 500, **rs_options):
+    def __init__(self, M, max_coarse: int = 500, dtype=np.float64, method="rs", cycles=1, **options):
         import pyamg
 
-        ml = pyamg.ruge_stuben_solver(M.tocsr(), max_coarse=max_coarse, **rs_options)
+        if method == "rs":
+            ml = pyamg.ruge_stuben_solver(M.tocsr(), max_coarse=max_coarse, **options)
+        else:
+            ml = pyamg.smoothed_aggregation_solver(M.tocsr(), max_coarse=max_coarse, **options)
+        self.dtype = np.dtype(dtype)
+        self.cycles = int(cycles)
         self.levels = []
         for k, lev in enumerate(ml.levels):
             if k < len(ml.levels) - 1:
-                self.levels.append(_Level(lev.A, lev.P, lev.R))
+                R = lev.R if getattr(lev, "R", None) is not None else lev.P.T
+                self.levels.append(_Level(lev.A, lev.P, R, self.dtype))
             else:
-                self.levels.append(_Level(lev.A))
+                self.levels.append(_Level(lev.A, dtype=self.dtype))
+        self.complexity = sum(lev.A.nnz for lev in ml.levels) / max(1, ml.levels[0].A.nnz)
         self._coarse_A = ml.levels[-1].A
         self._coarse = ml.coarse_solver
         self.nblocks = max(1, numba.get_num_threads())
 
     def __call__(self, b):
-        return self._cycle(0, np.ascontiguousarray(b, dtype=np.float64))
+        b = np.ascontiguousarray(b, dtype=self.dtype)
+        x = self._cycle(0, b)
+        if self.cycles > 1 and len(self.levels) > 1:
+            ip, ix, d = self.levels[0].A
+            r = np.empty_like(b)
+            for _ in range(self.cycles - 1):  # stationary iteration: still a fixed linear operator
+                x += self._cycle(0, kern.csr_residual(ip, ix, d, x, b, r))
+        return x.astype(np.float64, copy=False)
 
     def _cycle(self, k, b):
         lev = self.levels[k]
         if k == len(self.levels) - 1:
-            return np.asarray(self._coarse(self._coarse_A, b)).ravel()
+            xc = self._coarse(self._coarse_A, b.astype(np.float64))
+            return np.asarray(xc, dtype=self.dtype).ravel()
         ip, ix, d = lev.A
-        x = np.zeros(lev.n)
+        x = np.zeros(lev.n, self.dtype)
         kern.block_gauss_seidel(ip, ix, d, lev.diag, x, b, lev.tmp, self.nblocks, True)
-        r = kern.csr_residual(ip, ix, d, x, b, np.empty(lev.n))
-        rc = kern.csr_matvec(*lev.R, r, np.empty(lev.nc))
+        r = kern.csr_residual(ip, ix, d, x, b, np.empty(lev.n, self.dtype))
+        rc = kern.csr_matvec(*lev.R, r, np.empty(lev.nc, self.dtype))
         ec = self._cycle(k + 1, rc)
-        x += kern.csr_matvec(*lev.P, ec, np.empty(lev.n))
+        x += kern.csr_matvec(*lev.P, ec, np.empty(lev.n, self.dtype))
         kern.block_gauss_seidel(ip, ix, d, lev.diag, x, b, lev.tmp, self.nblocks, False)
         return x

@@ -28,7 +28,7 @@ from .. import MILLIDARCY_M2
 from ..io.images import ImageError, check_pore, parse_voxel_size
 from ..porespace import AXES, axis_index, flowing_fluid, percolating_fluid_periodic
 from .mac import _shift, assemble
-from .precond import StokesPreconditioner
+from .precond import StokesPreconditioner, precision_for
 from .solver import solve_system
 
 __all__ = ["AxisResult", "PermeabilityResult", "permeability", "P_ATM"]
@@ -286,7 +286,7 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
         ts = time.perf_counter()
         pre = cache.get(key) if key is not None else None
         if pre is None:
-            pre = StokesPreconditioner(system, schur=schur)
+            pre = StokesPreconditioner(system, schur=schur, precision=precision_for(rtol))
             if key is not None and len(axes) > 1:
                 # the matrix is the same for every forcing direction on the same cluster
                 cache = {key: pre}

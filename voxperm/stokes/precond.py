@@ -14,7 +14,7 @@ applied as ``p = -S~^{-1} r_p``, ``u = A~^{-1} (r_u - G p)`` with
   ``'lsc'`` (default)
       the diagonally scaled least-squares commutator (w-BFBt),
       ``L^{-1} (G^T D^{-1} A D^{-1} G) L^{-1}`` with ``L = G^T D^{-1} G`` and
-      ``D = diag(A)``, each ``L^{-1}`` one AMG V-cycle.  It tends to the
+      ``D = diag(A)``, each ``L^{-1}`` two V-cycles (``AMG_OPTIONS``).  It tends to the
       SIMPLE approximation ``L^{-1}`` where the flow is wall-dominated (tight
       rock) and to the mass-matrix approximation in open pore space, which is
       why it is robust across both.
@@ -23,6 +23,19 @@ applied as ``p = -S~^{-1} r_p``, ``u = A~^{-1} (r_u - G p)`` with
   ``'identity'``
       the scaled pressure mass matrix ``I / V``: good in open packs, poor in
       tight rock (hundreds of iterations on Berea sandstone).
+
+The pressure Laplacian ``L`` is the hard block: its conductances ``1/D``
+vary with the number of solid neighbours of each face, and pore bodies joined
+by thin throats give it near-singular modes.  With pyamg's default strength
+threshold (0.25) one V-cycle contracts the error by only ~0.9 per cycle on
+Berea sandstone; threshold 0.1 and two cycles per ``L^{-1}`` took the Stokes
+iterations on a 128³ Berea sub-cube from 58 to 25 and on the 200³ sample
+along z from 63 to 35, and the solve time down by about 40 %.  The velocity
+cycle matters much less (two velocity cycles: 31 instead of 32 iterations).
+
+The cycles run in single precision when ``rtol >= 1e-6``
+(:func:`precision_for`): half the memory of the hierarchies, the same
+iterations, and the Krylov method itself stays in double precision.
 
 See ``../shared/notes/solver-calibration.md`` and ``benchmarks/`` for measured
 iteration counts.
@@ -34,12 +47,17 @@ import scipy.sparse as sp
 
 from . import _kernels as kern
 
-__all__ = ["SCHUR_CHOICES", "StokesPreconditioner"]
+__all__ = ["SCHUR_CHOICES", "StokesPreconditioner", "precision_for"]
 
 SCHUR_CHOICES = ("lsc", "simple", "identity")
 
 
-def _amg(M, interpolation="classical"):
+AMG_OPTIONS = {"vel": {"method": "rs", "interpolation": "direct"},
+               "lap": {"method": "rs", "cycles": 2, "strength": ("classical", {"theta": 0.1})}}
+"""pyamg hierarchy and cycle options of the two AMG blocks (see the class docstring)."""
+
+
+def _amg(M, dtype=np.float64, **options):
     """One classical (Ruge-Stuben) AMG V-cycle as a callable (:class:`~voxperm.stokes.amg.VCycle`).
 
     Measured against pyamg's smoothed aggregation on Berea 100³ and a 96³
@@ -48,7 +66,7 @@ def _amg(M, interpolation="classical"):
     """
     from .amg import VCycle
 
-    return VCycle(M, interpolation=interpolation)
+    return VCycle(M, dtype=dtype, **options)
 
 
 def _block_diag_csr(blocks):
@@ -65,6 +83,20 @@ def _arrays(M):
     return M.indptr, M.indices, np.asarray(M.data, dtype=np.float64)
 
 
+def precision_for(rtol: float) -> str:
+    """AMG cycle precision that can still reach ``rtol``.
+
+    A single-precision cycle is a fixed operator only to ~1e-7 relative
+    round-off, so right-preconditioned GMRES stalls near that level
+    (measured: 4e-8 on a small pack); it halves the hierarchy's memory.
+    """
+    return "single" if rtol >= SINGLE_PRECISION_RTOL else "double"
+
+
+SINGLE_PRECISION_RTOL = 1e-6
+"""Smallest ``rtol`` solved with single-precision AMG cycles (see :func:`precision_for`)."""
+
+
 class StokesPreconditioner:
     """Block-triangular AMG preconditioner for one :class:`~voxperm.stokes.mac.MacSystem`.
 
@@ -75,7 +107,11 @@ class StokesPreconditioner:
         Pressure Schur-complement approximation (see module docstring).
     """
 
-    def __init__(self, system, schur: str = "lsc"):
+    def __init__(self, system, schur: str = "lsc", precision: str = "double"):
+        if precision not in ("single", "double"):
+            raise ValueError(f"unknown precision {precision!r}: use 'single' or 'double'")
+        self.precision = precision
+        dt = np.float32 if precision == "single" else np.float64
         if schur not in SCHUR_CHOICES:
             raise ValueError(f"unknown Schur approximation {schur!r}: use one of {SCHUR_CHOICES}")
         self.schur = schur
@@ -88,14 +124,14 @@ class StokesPreconditioner:
         self.cell_volume = system.cell_volume
         # direct interpolation for the (M-matrix) viscous block: 1/3 of the
         # set-up of classical interpolation for ~10 % more iterations
-        self._vel = _amg(self.A, interpolation="direct")
+        self._vel = _amg(self.A, dtype=dt, **AMG_OPTIONS["vel"])
         self._lap = None
         if schur in ("lsc", "simple") and self.n_p:
             G = self.G
             DG = sp.csr_matrix((G.data * np.repeat(self.Dinv, np.diff(G.indptr)), G.indices,
                                 G.indptr), shape=G.shape)
             L = (self.GT @ DG).tocsr()
-            self._lap = _amg(L)
+            self._lap = _amg(L, dtype=dt, **AMG_OPTIONS["lap"])
 
         self._csr = {name: _arrays(getattr(self, name)) for name in ("A", "G", "GT")}
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .krylov import gmres
-from .precond import StokesPreconditioner
+from .precond import StokesPreconditioner, precision_for
 
 __all__ = ["ConvergenceError", "SolveInfo", "solve_system", "KRYLOV_MEMORY_BYTES"]
 
@@ -122,7 +122,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
         info.converged, info.relative_residual, info.reason = True, 0.0, "zero right-hand side"
         return np.zeros_like(b), info
     t0 = time.perf_counter()
-    P = preconditioner or StokesPreconditioner(system, schur=schur)
+    P = preconditioner or StokesPreconditioner(system, schur=schur, precision=precision_for(rtol))
     info.setup_seconds = time.perf_counter() - t0
     matvec = P.matvec
     bar = None
