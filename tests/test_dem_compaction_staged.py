@@ -150,3 +150,26 @@ def test_compact_cli(spheres_bed, tmp_path, capsys):
               "mean_inclination_deg", "seconds"):
         assert k in stages[1]
     assert len(list((tmp_path / "csv").glob("*.csv"))) == 2
+
+
+def test_study_cube_follows_the_material(staged):
+    """voxperm.study.run.material_centres: stage 0's cube is centred in the sample; later
+    cubes keep x, y and move down by the mean displacement of the grains inside at
+    stage 0, which stays below the top wall's settlement (the floor does not move, so
+    grains at mid-height settle about half as much as the top)."""
+    from voxperm.raster.grains import read_grains, sample_box
+    from voxperm.study.run import material_centres
+
+    _, out, cfg = staged
+    edge = 40e-6
+    cs = np.array(material_centres(out, len(cfg.stresses_mpa), edge))
+    g0 = read_grains(out, stage=0)
+    lo, hi, _ = sample_box(g0)
+    np.testing.assert_allclose(cs[0], 0.5 * (lo + hi))
+    np.testing.assert_allclose(cs[:, :2], cs[:1, :2].repeat(len(cs), 0))
+    inside = np.all(np.abs(g0.centre - cs[0]) <= edge / 2, axis=1)
+    gl = read_grains(out, stage=len(cs) - 1)
+    assert cs[-1, 2] == pytest.approx(cs[0, 2] + np.mean(gl.centre[inside, 2] - g0.centre[inside, 2]))
+    assert np.all(np.diff(cs[:, 2]) <= 1e-12)          # the bed only settles
+    top_drop = hi[2] - sample_box(gl)[1][2]
+    assert 0 < cs[0, 2] - cs[-1, 2] < top_drop

@@ -127,3 +127,32 @@ def test_example_configs_parse():
     from voxperm.dem.shapes import read_pebble_file
     t = read_pebble_file(ex / "grain_template.csv")
     assert t.n_pebbles == 3 and np.all(np.diff(t.inertia) >= 0)
+
+
+def test_flat_release_orientations():
+    # orientation = "flat": short axis c within max_tilt of the vertical, long
+    # axis a as close to horizontal (its inclination cannot exceed the tilt),
+    # azimuth uniform (|mean of a's horizontal direction| ~ 1/sqrt(n))
+    from voxperm.dem.particles import flat_quaternions
+    from voxperm.raster.grains import quat_to_matrix
+
+    rng = np.random.default_rng(4)
+    R = quat_to_matrix(flat_quaternions(4000, rng, 20.0))
+    c, a = R[:, :, 2], R[:, :, 0]
+    plate = np.degrees(np.arccos(np.abs(c[:, 2])))
+    assert plate.max() <= 20.0 + 1e-9 and plate.mean() == pytest.approx(10.0, abs=0.5)
+    assert np.degrees(np.arcsin(np.abs(a[:, 2]))).max() <= 20.0 + 1e-9
+    az = a[:, :2] / np.linalg.norm(a[:, :2], axis=1)[:, None]
+    assert np.linalg.norm(az.mean(axis=0)) < 4 / np.sqrt(4000)
+    R0 = quat_to_matrix(flat_quaternions(10, rng, 0.0))
+    np.testing.assert_allclose(np.abs(R0[:, 2, 2]), 1.0, atol=1e-12)
+
+
+def test_orientation_config_errors():
+    from voxperm.dem.config import ConfigError, parse_config
+
+    assert parse_config({"box": {"orientation": "flat", "max_tilt_deg": 15}}).max_tilt_deg == 15.0
+    with pytest.raises(ConfigError, match="orientation"):
+        parse_config({"box": {"orientation": "sideways"}})
+    with pytest.raises(ConfigError, match="max_tilt_deg"):
+        parse_config({"box": {"orientation": "flat", "max_tilt_deg": 120}})

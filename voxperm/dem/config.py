@@ -13,6 +13,8 @@ and in :data:`DEFAULT_TOML`.  Every key is optional::
     periodic = false          # periodic x, y instead of lateral walls
     release_height = 200e-6   # bottom of the release zone above the floor (m)
     release_fraction = 0.35   # solid fraction of the grains' bounding spheres there
+    orientation = "random"    # or "flat": non-spherical grains released lying flat
+    max_tilt_deg = 30.0       # "flat": short axis within this angle of the vertical
 
     [material]                # see voxperm.dem.particles.Material
     density = 2650.0
@@ -81,6 +83,8 @@ class PackConfig:
     periodic: bool = False
     release_height: float = 200e-6
     release_fraction: float = 0.35
+    orientation: str = "random"
+    max_tilt_deg: float = 30.0
     material: Material = field(default_factory=lambda: Material(kn=0.03))
     fluid: Fluid | None = field(default_factory=Fluid)
     safety: float = 0.6
@@ -105,6 +109,10 @@ class PackConfig:
             raise ConfigError("box.release_height must be >= 0")
         if not 0.0 < self.release_fraction <= 0.35:
             raise ConfigError("box.release_fraction must be in (0, 0.35] (random placement jams above)")
+        if self.orientation not in ("random", "flat"):
+            raise ConfigError(f"box.orientation must be 'random' or 'flat', got {self.orientation!r}")
+        if not 0.0 <= self.max_tilt_deg <= 90.0:
+            raise ConfigError("box.max_tilt_deg must be within 0..90 degrees")
         if self.check_interval < 1 or self.max_time <= 0:
             raise ConfigError("stop.check_interval must be >= 1 and stop.max_time > 0")
         if not self.classes:
@@ -137,7 +145,8 @@ class PackConfig:
         return dict(
             seed=self.seed, n_particles=self.n_particles,
             box=dict(size=list(self.box_size), periodic=self.periodic,
-                     release_height=self.release_height, release_fraction=self.release_fraction),
+                     release_height=self.release_height, release_fraction=self.release_fraction,
+                     orientation=self.orientation, max_tilt_deg=self.max_tilt_deg),
             material=mat,
             fluid=(dict(enabled=True, density=self.fluid.density, viscosity=self.fluid.viscosity)
                    if self.fluid else dict(enabled=False)),
@@ -150,7 +159,8 @@ class PackConfig:
 
 
 _SECTIONS = {
-    "box": {"size", "periodic", "release_height", "release_fraction"},
+    "box": {"size", "periodic", "release_height", "release_fraction", "orientation",
+            "max_tilt_deg"},
     "material": {"density", "kn", "youngs_modulus", "stiffness_ratio", "friction",
                  "rolling_friction", "restitution"},
     "fluid": {"enabled", "density", "viscosity"},
@@ -183,9 +193,11 @@ def parse_config(data: dict, base_dir=None) -> PackConfig:
     for k in ("periodic",):
         if k in b:
             kw[k] = bool(b[k])
-    for k in ("release_height", "release_fraction"):
+    for k in ("release_height", "release_fraction", "max_tilt_deg"):
         if k in b:
             kw[k] = float(b[k])
+    if "orientation" in b:
+        kw["orientation"] = str(b["orientation"])
     m = data.get("material", {})
     if m:
         mk = {k: float(v) for k, v in m.items()}

@@ -97,6 +97,32 @@ def random_quaternions(n, rng):
     return q
 
 
+def flat_quaternions(n, rng, max_tilt_deg=30.0):
+    """Orientations of grains lying nearly flat: short axis *c* (body z) within
+    ``max_tilt_deg`` of the vertical, long axis *a* nearly horizontal.
+
+    The azimuth is uniform; the tilt is uniform in ``[0, max_tilt_deg]`` about
+    a random horizontal axis.  With ``max_tilt_deg = 0`` every plate is
+    horizontal.
+    """
+    psi = 2 * np.pi * rng.random(n)                   # azimuth about z
+    theta = np.radians(float(max_tilt_deg)) * rng.random(n)
+    phi = 2 * np.pi * rng.random(n)                   # horizontal tilt axis
+    qz = np.column_stack([np.cos(psi / 2), np.zeros(n), np.zeros(n), np.sin(psi / 2)])
+    s = np.sin(theta / 2)
+    qt = np.column_stack([np.cos(theta / 2), s * np.cos(phi), s * np.sin(phi), np.zeros(n)])
+    # Hamilton product qt * qz: first turn about z, then tilt
+    w1, x1, y1, z1 = qt.T
+    w2, x2, y2, z2 = qz.T
+    q = np.column_stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                         w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                         w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                         w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    q /= np.linalg.norm(q, axis=1)[:, None]
+    q[q[:, 0] < 0] *= -1
+    return q
+
+
 @dataclass
 class Assembly:
     """Bodies and pebbles (SI units; axes 0, 1, 2 = x, y, z; z up).

@@ -4,7 +4,8 @@ Steps (see :func:`pluviate`):
 
 1. Grains are drawn from the configured classes (:mod:`voxperm.dem.sampling`)
    and placed without overlap (random sequential addition of their bounding
-   spheres, random orientations) in a release zone starting ``release_height``
+   spheres; random orientations, or lying nearly flat with ``orientation =
+   "flat"``) in a release zone starting ``release_height``
    above the floor, as tall as needed for the bounding spheres to fill
    ``release_fraction`` of it.
 2. They fall under gravity, buoyancy and drag, collide and rotate.
@@ -23,7 +24,7 @@ import numpy as np
 
 from .config import PackConfig
 from .measure import measure_bed, terminal_velocity
-from .particles import Assembly, random_quaternions, spatial_order
+from .particles import Assembly, flat_quaternions, random_quaternions, spatial_order
 from .sampling import sample_grains
 from .simulation import Settings, Simulation, Walls
 
@@ -111,7 +112,10 @@ def release_assembly(cfg: PackConfig, rng=None):
     quat = np.tile([1.0, 0.0, 0.0, 0.0], (cfg.n_particles, 1))
     ns = np.array([not s.is_sphere for s in shapes])
     if ns.any():
-        quat[ns] = random_quaternions(int(ns.sum()), rng)
+        if cfg.orientation == "flat":
+            quat[ns] = flat_quaternions(int(ns.sum()), rng, cfg.max_tilt_deg)
+        else:
+            quat[ns] = random_quaternions(int(ns.sum()), rng)
     # grains numbered along a space-filling curve: memory locality in the force loops
     order = spatial_order(pos, 2.0 * rb.max())
     asm = Assembly.from_shapes([shapes[i] for i in order], pos[order], quat[order],

@@ -7,7 +7,8 @@ missing::
     DIR/packing.h5                 the pluviated bed (or a copy of [study] packing)
     DIR/stages.h5                  compaction stages (/stages/NNN), voxperm compact's file
     DIR/stages.json                the stage records
-    DIR/images/stage_NNN.h5        central cube of each stage (+ .json: porosities)
+    DIR/images/stage_NNN.h5        the cube of each stage, following the material
+                                   (:func:`material_centres`; + .json: porosities)
     DIR/solves/stage_NNN_A.json    FD permeability of stage NNN along axis A
     DIR/failures.json              the tasks that failed and why (when any did)
     DIR/summary.json, report.md, fig_*.png
@@ -26,7 +27,9 @@ import os
 import time
 from pathlib import Path
 
-__all__ = ["run_study", "task_image", "task_solve", "run_tasks"]
+import numpy as np
+
+__all__ = ["run_study", "task_image", "task_solve", "run_tasks", "material_centres"]
 
 
 def _write_json(path, data):
@@ -91,6 +94,31 @@ def task_solve(image, axis, out, params: dict, threads: int = 1, pnm: bool = Fal
     d["image"] = str(image)
     _write_json(out, d)
     return str(out)
+
+
+def material_centres(stages_file, n_stages, edge) -> list:
+    """Centre of the imaged cube at each stage, following the material.
+
+    Stage 0's cube is centred in the sample (between the walls, the floor and
+    the free surface).  At later stages it moves down with the grains it held
+    at stage 0: its x, y stay, and its z shifts by their mean vertical
+    displacement.  The same grains are imaged at every stress, which
+    re-centring on the shrinking sample would not do (the top wall rests on
+    the highest grains, not on the mean surface, so the centre jumps up at the
+    first stage and the cube takes in looser material).
+    """
+    from ..raster.grains import read_grains, sample_box
+
+    g0 = read_grains(stages_file, stage=0)
+    lo, hi, _ = sample_box(g0)
+    c0 = 0.5 * (lo + hi)
+    inside = np.all(np.abs(g0.centre - c0) <= 0.5 * float(edge), axis=1)
+    centres = [c0.tolist()]
+    for i in range(1, n_stages):
+        gi = read_grains(stages_file, stage=i)
+        dz = float(np.mean(gi.centre[inside, 2] - g0.centre[inside, 2])) if inside.any() else 0.0
+        centres.append([float(c0[0]), float(c0[1]), float(c0[2] + dz)])
+    return centres
 
 
 def run_tasks(jobs, scheduler=None, workers=None, progress=None):
@@ -218,11 +246,13 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
     img_params = dict(cube=cfg.cube, margin=cfg.margin, voxel_size=cfg.voxel_size,
                       voxels_per_diameter=cfg.voxels_per_diameter, draw=cfg.draw)
     solve_params = dict(rtol=cfg.rtol, viscosity=cfg.viscosity)
+    centres = material_centres(stages_path, len(records), cfg.cube)
     jobs = []
     for i in range(len(records)):
         img = out / "images" / f"stage_{_stage_name(i)}.h5"
         ikey = f"image-{_stage_name(i)}"
-        jobs.append((ikey, task_image, (str(stages_path), i, str(img), img_params), []))
+        params = dict(img_params, center=centres[i])
+        jobs.append((ikey, task_image, (str(stages_path), i, str(img), params), []))
         for a in cfg.axes:
             sj = out / "solves" / f"stage_{_stage_name(i)}_{a}.json"
             jobs.append((f"solve-{_stage_name(i)}-{a}", task_solve,
