@@ -6,9 +6,9 @@ The default is the block upper-triangular preconditioner
 
 applied as ``p = -S~^{-1} r_p``, ``u = A~^{-1} (r_u - G p)`` with
 
-* ``A~^{-1}``: one classical AMG V-cycle (pyamg Ruge-Stuben hierarchy,
+* ``A~^{-1}``: one classical AMG V-cycle per velocity component (pyamg Ruge-Stuben hierarchies,
   numba cycle, :mod:`voxperm.stokes.amg`) on the
-  block-diagonal viscous matrix (the three components are uncoupled);
+  blocks of the viscous matrix (the three components are uncoupled);
 * ``S~^{-1}``: chosen by ``schur``:
 
   ``'lsc'`` (default)
@@ -42,6 +42,9 @@ iteration counts.
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -122,18 +125,39 @@ class StokesPreconditioner:
         self.n_p = self.G.shape[1]
         self.Dinv = 1.0 / self.A.diagonal()
         self.cell_volume = system.cell_volume
-        # direct interpolation for the (M-matrix) viscous block: 1/3 of the
-        # set-up of classical interpolation for ~10 % more iterations
-        self._vel = _amg(self.A, dtype=dt, **AMG_OPTIONS["vel"])
-        self._lap = None
+        # The hierarchies are independent: one per velocity component (the
+        # components are uncoupled) and the pressure Laplacian, built in
+        # threads (pyamg and scipy.sparse release the GIL: 1.9x on 2 cores).
+        # Direct interpolation for the (M-matrix) viscous blocks: 1/3 of the
+        # set-up of classical interpolation for ~10 % more iterations.
+        comps = [a.tocsr() for a in system.A]
+        self._vel_slices = np.cumsum([0] + [a.shape[0] for a in comps])
+        jobs = [(lambda a=a: _amg(a, dtype=dt, **AMG_OPTIONS["vel"]) if a.shape[0] else None)
+                for a in comps]
         if schur in ("lsc", "simple") and self.n_p:
-            G = self.G
-            DG = sp.csr_matrix((G.data * np.repeat(self.Dinv, np.diff(G.indptr)), G.indices,
-                                G.indptr), shape=G.shape)
-            L = (self.GT @ DG).tocsr()
-            self._lap = _amg(L, dtype=dt, **AMG_OPTIONS["lap"])
+            jobs.append(lambda: _amg(self._laplacian(), dtype=dt, **AMG_OPTIONS["lap"]))
+        with ThreadPoolExecutor(max_workers=max(1, numba.get_num_threads())) as ex:
+            built = [f.result() for f in [ex.submit(j) for j in jobs]]
+        self._vel_cycles = built[:len(comps)]
+        self._lap = built[len(comps)] if len(built) > len(comps) else None
 
         self._csr = {name: _arrays(getattr(self, name)) for name in ("A", "G", "GT")}
+
+    def _laplacian(self):
+        """The SIMPLE pressure Laplacian ``L = G^T D^{-1} G``."""
+        G = self.G
+        DG = sp.csr_matrix((G.data * np.repeat(self.Dinv, np.diff(G.indptr)), G.indices,
+                            G.indptr), shape=G.shape)
+        return (self.GT @ DG).tocsr()
+
+    def _vel(self, r):
+        """One V-cycle per velocity component on the matching slice of ``r``."""
+        out = np.zeros(self.n_u)
+        sl = self._vel_slices
+        for k, V in enumerate(self._vel_cycles):
+            if V is not None:
+                out[sl[k]:sl[k + 1]] = V(r[sl[k]:sl[k + 1]])
+        return out
 
     def _mul(self, name, x):
         """Sparse product on all cores (numba), same result as ``self.<name> @ x``."""
