@@ -41,9 +41,13 @@ class VCycle:
         SPD (or M-) matrix.
     max_coarse : int
         Size of the coarsest level, solved directly.
+    nblocks : int, optional
+        Row blocks of the hybrid Gauss-Seidel smoother (default: numba's
+        thread count in the calling thread).  The result depends on it.
     """
 
-    def __init__(self, M, max_coarse: int = 500, dtype=np.float64, method="rs", cycles=1, **options):
+    def __init__(self, M, max_coarse: int = 500, dtype=np.float64, method="rs", cycles=1,
+                 nblocks=None, **options):
         import pyamg
 
         if method == "rs":
@@ -62,7 +66,9 @@ class VCycle:
         self.complexity = sum(lev.A.nnz for lev in ml.levels) / max(1, ml.levels[0].A.nnz)
         self._coarse_A = ml.levels[-1].A
         self._coarse = ml.coarse_solver
-        self.nblocks = max(1, numba.get_num_threads())
+        # Gauss-Seidel blocks: the caller's thread count unless given (numba's
+        # count is per thread, so a hierarchy built in a worker thread must be told)
+        self.nblocks = max(1, int(nblocks if nblocks is not None else numba.get_num_threads()))
 
     def __call__(self, b):
         b = np.ascontiguousarray(b, dtype=self.dtype)

@@ -131,12 +131,14 @@ class StokesPreconditioner:
         # Direct interpolation for the (M-matrix) viscous blocks: 1/3 of the
         # set-up of classical interpolation for ~10 % more iterations.
         comps = [a.tocsr() for a in system.A]
+        nthreads = max(1, numba.get_num_threads())   # this thread's count, not the workers'
+        opts = {k: dict(v, nblocks=nthreads) for k, v in AMG_OPTIONS.items()}
         self._vel_slices = np.cumsum([0] + [a.shape[0] for a in comps])
-        jobs = [(lambda a=a: _amg(a, dtype=dt, **AMG_OPTIONS["vel"]) if a.shape[0] else None)
+        jobs = [(lambda a=a: _amg(a, dtype=dt, **opts["vel"]) if a.shape[0] else None)
                 for a in comps]
         if schur in ("lsc", "simple") and self.n_p:
-            jobs.append(lambda: _amg(self._laplacian(), dtype=dt, **AMG_OPTIONS["lap"]))
-        with ThreadPoolExecutor(max_workers=max(1, numba.get_num_threads())) as ex:
+            jobs.append(lambda: _amg(self._laplacian(), dtype=dt, **opts["lap"]))
+        with ThreadPoolExecutor(max_workers=nthreads) as ex:
             built = [f.result() for f in [ex.submit(j) for j in jobs]]
         self._vel_cycles = built[:len(comps)]
         self._lap = built[len(comps)] if len(built) > len(comps) else None
