@@ -33,7 +33,7 @@ def _csr(M, dtype=np.float64):
 
 
 class VCycle:
-    """One V(1,1) cycle: forward sweep before, backward sweep after the coarse correction.
+    """V(1,1) cycles: forward sweep before, backward sweep after the coarse correction.
 
     Parameters
     ----------
@@ -41,6 +41,12 @@ class VCycle:
         SPD (or M-) matrix.
     max_coarse : int
         Size of the coarsest level, solved directly.
+    dtype : numpy dtype
+        Precision of the cycle (the result is handed back as float64).
+    method : {'rs', 'sa'}
+        pyamg hierarchy: Ruge-Stuben or smoothed aggregation; ``options`` go to it.
+    cycles : int
+        Cycles per call, as a stationary iteration (still a fixed linear operator).
     nblocks : int, optional
         Row blocks of the hybrid Gauss-Seidel smoother (default: numba's
         thread count in the calling thread).  The result depends on it.
@@ -63,7 +69,6 @@ class VCycle:
                 self.levels.append(_Level(lev.A, lev.P, R, self.dtype))
             else:
                 self.levels.append(_Level(lev.A, dtype=self.dtype))
-        self.complexity = sum(lev.A.nnz for lev in ml.levels) / max(1, ml.levels[0].A.nnz)
         self._coarse_A = ml.levels[-1].A
         self._coarse = ml.coarse_solver
         # Gauss-Seidel blocks: the caller's thread count unless given (numba's

@@ -49,6 +49,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import _kernels as kern
+from .amg import VCycle
 
 __all__ = ["SCHUR_CHOICES", "StokesPreconditioner", "precision_for"]
 
@@ -57,19 +58,13 @@ SCHUR_CHOICES = ("lsc", "simple", "identity")
 
 AMG_OPTIONS = {"vel": {"method": "rs", "interpolation": "direct"},
                "lap": {"method": "rs", "cycles": 2, "strength": ("classical", {"theta": 0.1})}}
-"""pyamg hierarchy and cycle options of the two AMG blocks (see the class docstring)."""
+"""Options of the :class:`~voxperm.stokes.amg.VCycle` of the velocity and Laplacian blocks.
 
-
-def _amg(M, dtype=np.float64, **options):
-    """One classical (Ruge-Stuben) AMG V-cycle as a callable (:class:`~voxperm.stokes.amg.VCycle`).
-
-    Measured against pyamg's smoothed aggregation on Berea 100³ and a 96³
-    sphere pack: fewer Stokes iterations (27 vs 35, 19 vs 23) for half the
-    set-up time.  The cycle runs on numba kernels over all cores.
-    """
-    from .amg import VCycle
-
-    return VCycle(M, dtype=dtype, **options)
+Ruge-Stuben rather than smoothed aggregation: on Berea 100³ and a 96³ sphere
+pack it took fewer Stokes iterations (27 vs 35, 19 vs 23) for half the set-up
+time; plain aggregation for the velocity block was no faster on a 192³ pack
+(141 s vs 137 s).
+"""
 
 
 def _block_diag_csr(blocks):
@@ -86,6 +81,10 @@ def _arrays(M):
     return M.indptr, M.indices, np.asarray(M.data, dtype=np.float64)
 
 
+SINGLE_PRECISION_RTOL = 1e-6
+"""Smallest ``rtol`` solved with single-precision AMG cycles (see :func:`precision_for`)."""
+
+
 def precision_for(rtol: float) -> str:
     """AMG cycle precision that can still reach ``rtol``.
 
@@ -94,10 +93,6 @@ def precision_for(rtol: float) -> str:
     (measured: 4e-8 on a small pack); it halves the hierarchy's memory.
     """
     return "single" if rtol >= SINGLE_PRECISION_RTOL else "double"
-
-
-SINGLE_PRECISION_RTOL = 1e-6
-"""Smallest ``rtol`` solved with single-precision AMG cycles (see :func:`precision_for`)."""
 
 
 class StokesPreconditioner:
@@ -134,10 +129,10 @@ class StokesPreconditioner:
         nthreads = max(1, numba.get_num_threads())   # this thread's count, not the workers'
         opts = {k: dict(v, nblocks=nthreads) for k, v in AMG_OPTIONS.items()}
         self._vel_slices = np.cumsum([0] + [a.shape[0] for a in comps])
-        jobs = [(lambda a=a: _amg(a, dtype=dt, **opts["vel"]) if a.shape[0] else None)
+        jobs = [(lambda a=a: VCycle(a, dtype=dt, **opts["vel"]) if a.shape[0] else None)
                 for a in comps]
         if schur in ("lsc", "simple") and self.n_p:
-            jobs.append(lambda: _amg(self._laplacian(), dtype=dt, **opts["lap"]))
+            jobs.append(lambda: VCycle(self._laplacian(), dtype=dt, **opts["lap"]))
         with ThreadPoolExecutor(max_workers=nthreads) as ex:
             built = [f.result() for f in [ex.submit(j) for j in jobs]]
         self._vel_cycles = built[:len(comps)]
