@@ -57,3 +57,36 @@ def test_precision_follows_rtol():
     assert precision_for(1e-6) == "single"
     assert precision_for(1e-4) == "single"
     assert precision_for(1e-8) == "double"
+
+
+def test_cycles_asked_at_call_time_and_buffers_do_not_leak_between_calls():
+    # the work buffers are reused: a result handed back must not change when
+    # the cycle runs again, and cycles=k at call time equals a k-cycle operator
+    A = _poisson(16)
+    rng = np.random.default_rng(3)
+    b1, b2 = rng.standard_normal((2, A.shape[0]))
+    V1 = VCycle(A, max_coarse=50, cycles=1)
+    V2 = VCycle(A, max_coarse=50, cycles=2)
+    x1 = V1(b1)
+    keep = x1.copy()
+    V1(b2)
+    np.testing.assert_array_equal(x1, keep)
+    np.testing.assert_allclose(V1(b1, cycles=2), V2(b1), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(V2(b1, cycles=1), keep, rtol=1e-12, atol=1e-12)
+
+
+def test_flexible_gmres_residual_is_the_true_one_with_a_rounding_preconditioner():
+    # A preconditioner that rounds to float32 is not a linear operator: the
+    # right-preconditioned update M^-1 (V y) then drifts from the Arnoldi
+    # estimate.  Flexible GMRES (z_dtype) keeps K Z = V H in double precision,
+    # so its estimate and the true residual agree to double round-off times
+    # the Krylov dimension (1e-12 of ||b|| is a loose bound for 40 steps).
+    from voxperm.stokes.krylov import gmres
+
+    K = _poisson(12) + sp.diags(np.linspace(0, 3, 12**3))
+    b = np.random.default_rng(4).standard_normal(K.shape[0])
+    V = VCycle(K.tocsr(), max_coarse=50, dtype=np.float32)
+    x, it, rel = gmres(lambda v: K @ v, V, b, rtol=1e-6, z_dtype=np.float32)
+    true = np.linalg.norm(b - K @ x) / np.linalg.norm(b)
+    assert rel <= 1e-6 and it < 40
+    assert abs(true - rel) < 1e-12

@@ -1,4 +1,4 @@
-"""numba kernels of the AMG cycle: parallel CSR products and block Gauss-Seidel.
+"""numba kernels of the solver: parallel CSR products and block Gauss-Seidel.
 
 The smoother is a deterministic "hybrid" Gauss-Seidel: the rows are split in
 contiguous blocks, one per thread; inside a block the sweep is Gauss-Seidel,
@@ -51,3 +51,24 @@ def block_gauss_seidel(indptr, indices, data, diag, x, b, xold, nblocks, forward
                         s -= data[jj] * xold[j]
             x[i] = s / diag[i]
     return x
+
+
+@nb.njit(parallel=True, cache=True)
+def saddle_matvec(a_ptr, a_idx, a_val, g_ptr, g_idx, g_val, t_ptr, t_idx, t_val, x, out):
+    """``out = [[A, G], [G^T, 0]] x`` in one parallel pass (``G^T`` given as its own CSR)."""
+    n_u = a_ptr.shape[0] - 1
+    n = out.shape[0]
+    for i in nb.prange(n):
+        s = 0.0
+        if i < n_u:
+            for jj in range(a_ptr[i], a_ptr[i + 1]):
+                s += a_val[jj] * x[a_idx[jj]]
+            for jj in range(g_ptr[i], g_ptr[i + 1]):
+                s += g_val[jj] * x[n_u + g_idx[jj]]
+        else:
+            k = i - n_u
+            for jj in range(t_ptr[k], t_ptr[k + 1]):
+                s += t_val[jj] * x[t_idx[jj]]
+        out[i] = s
+    return out
+

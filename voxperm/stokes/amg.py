@@ -16,6 +16,12 @@ __all__ = ["VCycle"]
 
 
 class _Level:
+    """One level: operator, transfer operators and work buffers of the cycle.
+
+    The buffers are allocated once: a fresh multi-megabyte array per cycle
+    costs more in page faults than the sweep that fills it.
+    """
+
     def __init__(self, A, P=None, R=None, dtype=np.float64):
         A = A.tocsr()
         self.A = _csr(A, dtype)
@@ -24,7 +30,11 @@ class _Level:
         self.P = None if P is None else _csr(P, dtype)
         self.R = None if R is None else _csr(R, dtype)
         self.nc = None if P is None else P.shape[1]
-        self.tmp = np.empty(self.n, dtype)
+        self.x = np.empty(self.n, dtype)     # this level's correction
+        self.b = np.empty(self.n, dtype)     # its right-hand side (restricted residual)
+        self.r = np.empty(self.n, dtype)     # residual
+        self.px = np.empty(self.n, dtype)    # prolongated coarse correction
+        self.tmp = np.empty(self.n, dtype)   # Gauss-Seidel's copy of x
 
 
 def _csr(M, dtype=np.float64):
@@ -46,7 +56,8 @@ class VCycle:
     method : {'rs', 'sa'}
         pyamg hierarchy: Ruge-Stuben or smoothed aggregation; ``options`` go to it.
     cycles : int
-        Cycles per call, as a stationary iteration (still a fixed linear operator).
+        Cycles per call (a call may ask for another number), as a stationary
+        iteration: still a fixed linear operator.
     nblocks : int, optional
         Row blocks of the hybrid Gauss-Seidel smoother (default: numba's
         thread count in the calling thread).  The result depends on it.
@@ -56,11 +67,15 @@ class VCycle:
                  nblocks=None, **options):
         import pyamg
 
-        if method == "rs":
-            ml = pyamg.ruge_stuben_solver(M.tocsr(), max_coarse=max_coarse, **options)
-        else:
-            ml = pyamg.smoothed_aggregation_solver(M.tocsr(), max_coarse=max_coarse, **options)
         self.dtype = np.dtype(dtype)
+        # The hierarchy is built in the cycle's precision: in float32 the
+        # Galerkin products move half the bytes (velocity block of Berea 200³:
+        # 3.3 s instead of 4.9 s) and their round-off stays below the cycle's.
+        M = M.tocsr().astype(np.promote_types(self.dtype, np.float32), copy=False)
+        if method == "rs":
+            ml = pyamg.ruge_stuben_solver(M, max_coarse=max_coarse, **options)
+        else:
+            ml = pyamg.smoothed_aggregation_solver(M, max_coarse=max_coarse, **options)
         self.cycles = int(cycles)
         self.levels = []
         for k, lev in enumerate(ml.levels):
@@ -75,27 +90,33 @@ class VCycle:
         # count is per thread, so a hierarchy built in a worker thread must be told)
         self.nblocks = max(1, int(nblocks if nblocks is not None else numba.get_num_threads()))
 
-    def __call__(self, b):
+    def __call__(self, b, cycles=None):
+        """Apply ``cycles`` (default: the constructor's) cycles to ``b``; returns a new float64 array."""
+        cycles = self.cycles if cycles is None else int(cycles)
         b = np.ascontiguousarray(b, dtype=self.dtype)
         x = self._cycle(0, b)
-        if self.cycles > 1 and len(self.levels) > 1:
+        if cycles > 1 and len(self.levels) > 1:
+            x = x.copy()
             ip, ix, d = self.levels[0].A
             r = np.empty_like(b)
-            for _ in range(self.cycles - 1):  # stationary iteration: still a fixed linear operator
+            for _ in range(cycles - 1):  # stationary iteration: still a fixed linear operator
                 x += self._cycle(0, kern.csr_residual(ip, ix, d, x, b, r))
-        return x.astype(np.float64, copy=False)
+        return np.array(x, dtype=np.float64)
 
     def _cycle(self, k, b):
+        """One V(1,1) cycle on level ``k``; the result lives in that level's buffer ``x``."""
         lev = self.levels[k]
         if k == len(self.levels) - 1:
             xc = self._coarse(self._coarse_A, b.astype(np.float64))
-            return np.asarray(xc, dtype=self.dtype).ravel()
+            lev.x[:] = np.ravel(xc)
+            return lev.x
         ip, ix, d = lev.A
-        x = np.zeros(lev.n, self.dtype)
+        x = lev.x
+        x[:] = 0
         kern.block_gauss_seidel(ip, ix, d, lev.diag, x, b, lev.tmp, self.nblocks, True)
-        r = kern.csr_residual(ip, ix, d, x, b, np.empty(lev.n, self.dtype))
-        rc = kern.csr_matvec(*lev.R, r, np.empty(lev.nc, self.dtype))
-        ec = self._cycle(k + 1, rc)
-        x += kern.csr_matvec(*lev.P, ec, np.empty(lev.n, self.dtype))
+        r = kern.csr_residual(ip, ix, d, x, b, lev.r)
+        coarse = self.levels[k + 1]
+        ec = self._cycle(k + 1, kern.csr_matvec(*lev.R, r, coarse.b))
+        x += kern.csr_matvec(*lev.P, ec, lev.px)
         kern.block_gauss_seidel(ip, ix, d, lev.diag, x, b, lev.tmp, self.nblocks, False)
         return x

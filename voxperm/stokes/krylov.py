@@ -7,6 +7,14 @@ once when the new vector lost more than 30 % of its norm (Kahan-Parlett
 the Krylov overhead small next to the AMG V-cycles.  With right
 preconditioning the monitored residual is the true residual of ``K x = b``
 (up to round-off), so the stopping test means what it says.
+
+With ``z_dtype`` the preconditioned vectors ``z_k = M^{-1} v_k`` are kept
+(flexible GMRES, Saad 1993) rounded to that type, and the product is taken
+with the rounded vector: ``K Z = V H`` then holds to double round-off and the
+update is ``x += Z y``.  That is what a single-precision preconditioner needs:
+its cycles are a linear operator only to ~1e-7 relative, so applying it once
+more to ``V y`` (the right-preconditioned update) gave true residuals up to
+3x the Arnoldi estimate on Berea sandstone and a restart of 3 iterations.
 """
 from __future__ import annotations
 
@@ -15,7 +23,8 @@ import numpy as np
 __all__ = ["gmres"]
 
 
-def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, callback=None):
+def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, callback=None,
+          z_dtype=None):
     """Solve ``K x = b`` with right-preconditioned restarted GMRES.
 
     Parameters
@@ -34,6 +43,9 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
         Called with the relative residual estimate after every iteration; a
         true return value stops the solve (``x`` is still updated with the
         iterations done so far).
+    z_dtype : numpy dtype, optional
+        Keep the preconditioned vectors in this type (flexible GMRES, see the
+        module docstring); default: right-preconditioned GMRES without them.
 
     Returns
     -------
@@ -49,6 +61,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
         return x, 0, 0.0
     m = int(restart)
     V = np.empty((m + 1, n))
+    Z = None if z_dtype is None else np.empty((m, n), dtype=z_dtype)
     it = 0
     rel = np.inf
     stop = False
@@ -65,7 +78,11 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
         g[0] = beta
         k = 0
         for k in range(m):
-            w = matvec(precond(V[k]))
+            if Z is None:
+                w = matvec(precond(V[k]))
+            else:
+                Z[k] = precond(V[k])
+                w = matvec(Z[k])
             wn = np.linalg.norm(w)
             h = V[:k + 1] @ w
             w -= h @ V[:k + 1]
@@ -78,7 +95,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
             H[:k + 1, k] = h
             H[k + 1, k] = hn
             if hn > 0:
-                V[k + 1] = w / hn
+                np.multiply(w, 1.0 / hn, out=V[k + 1])
             for i in range(k):  # apply previous Givens rotations
                 t = cs[i] * H[i, k] + sn[i] * H[i + 1, k]
                 H[i + 1, k] = -sn[i] * H[i, k] + cs[i] * H[i + 1, k]
@@ -97,7 +114,11 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
                 break
         kk = k + 1
         y = np.linalg.solve(np.triu(H[:kk, :kk]), g[:kk])
-        x += precond(y @ V[:kk])  # fixed preconditioner: one extra application per cycle
+        if Z is None:
+            x += precond(y @ V[:kk])  # fixed preconditioner: one extra application per cycle
+        else:
+            for i in range(kk):
+                x += y[i] * Z[i]
         if rel <= rtol:
             break
     return x, it, rel

@@ -81,6 +81,12 @@ def _arrays(M):
     return M.indptr, M.indices, np.asarray(M.data, dtype=np.float64)
 
 
+LSC_OUTER_CYCLES = 1
+"""Laplacian cycles of the second ``L^{-1}`` of the LSC product (the first takes
+``AMG_OPTIONS['lap']['cycles']``).  Measured on Berea 200³ along z: 2 + 2 cycles
+35 iterations in 82 s, 2 + 1 cycles 39 iterations in 72 s, 1 + 2 cycles 39 in 75 s,
+1 + 1 cycles 46 in 90 s."""
+
 SINGLE_PRECISION_RTOL = 1e-6
 """Smallest ``rtol`` solved with single-precision AMG cycles (see :func:`precision_for`)."""
 
@@ -132,11 +138,13 @@ class StokesPreconditioner:
         jobs = [(lambda a=a: VCycle(a, dtype=dt, **opts["vel"]) if a.shape[0] else None)
                 for a in comps]
         if schur in ("lsc", "simple") and self.n_p:
-            jobs.append(lambda: VCycle(self._laplacian(), dtype=dt, **opts["lap"]))
+            # the Laplacian's hierarchy is the longest job (classical interpolation): first
+            jobs.insert(0, lambda: VCycle(self._laplacian(), dtype=dt, **opts["lap"]))
         with ThreadPoolExecutor(max_workers=nthreads) as ex:
             built = [f.result() for f in [ex.submit(j) for j in jobs]]
-        self._vel_cycles = built[:len(comps)]
-        self._lap = built[len(comps)] if len(built) > len(comps) else None
+        self._lap = built.pop(0) if len(built) > len(comps) else None
+        self._vel_cycles = built
+        self._u = np.empty(self.n_u)   # work vector of the velocity block (not thread-safe)
 
         self._csr = {name: _arrays(getattr(self, name)) for name in ("A", "G", "GT")}
 
@@ -147,9 +155,8 @@ class StokesPreconditioner:
                             G.indptr), shape=G.shape)
         return (self.GT @ DG).tocsr()
 
-    def _vel(self, r):
-        """One V-cycle per velocity component on the matching slice of ``r``."""
-        out = np.zeros(self.n_u)
+    def _vel(self, r, out):
+        """One V-cycle per velocity component on the matching slice of ``r``, into ``out``."""
         sl = self._vel_slices
         for k, V in enumerate(self._vel_cycles):
             if V is not None:
@@ -163,12 +170,9 @@ class StokesPreconditioner:
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
         """The saddle-point operator ``[[A, G], [G^T, 0]] x`` (no assembled copy)."""
-        u, p = x[:self.n_u], x[self.n_u:]
-        out = np.empty_like(x)
-        out[:self.n_u] = self._mul("A", u)
-        out[:self.n_u] += self._mul("G", p)
-        out[self.n_u:] = self._mul("GT", u)
-        return out
+        c = self._csr  # x may be float32 (the stored vectors of flexible GMRES)
+        return kern.saddle_matvec(*c["A"], *c["G"], *c["GT"], np.ascontiguousarray(x),
+                                  np.empty(self.n_u + self.n_p))
 
     def schur_inverse(self, rp: np.ndarray) -> np.ndarray:
         """Approximate ``(G^T A^{-1} G)^{-1} rp``."""
@@ -178,13 +182,16 @@ class StokesPreconditioner:
         if self.schur == "simple":
             return y
         z = self._mul("GT", self.Dinv * self._mul("A", self.Dinv * self._mul("G", y)))
-        return self._lap(z)
+        return self._lap(z, cycles=LSC_OUTER_CYCLES)
 
     def apply(self, r: np.ndarray) -> np.ndarray:
         """Apply the block upper-triangular preconditioner to a residual."""
+        r = np.ascontiguousarray(r, dtype=np.float64)
         ru, rp = r[:self.n_u], r[self.n_u:]
-        p = -self.schur_inverse(rp)
         out = np.empty_like(r)
-        out[:self.n_u] = self._vel(ru - self._mul("G", p))
-        out[self.n_u:] = p
+        p = out[self.n_u:]
+        p[:] = self.schur_inverse(rp)
+        np.negative(p, out=p)
+        ip, ix, d = self._csr["G"]
+        self._vel(kern.csr_residual(ip, ix, d, p, ru, self._u), out[:self.n_u])  # A~^-1 (ru - G p)
         return out

@@ -90,7 +90,8 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
         Maximum number of Krylov iterations in all.
     restart : int, optional
         GMRES restart length (memory: ``restart + 1`` vectors of ``dofs``
-        floats).  Default: 40, reduced so that the basis stays within
+        doubles, plus ``restart`` float32 vectors with single-precision
+        cycles).  Default: 40, reduced so that the basis stays within
         ``KRYLOV_MEMORY_BYTES`` (4 GB), but not below 15.
     schur : str
         Pressure Schur approximation, see :mod:`voxperm.stokes.precond`.
@@ -115,8 +116,6 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
         raise ValueError(f"rtol must be between 0 and 1, got {rtol}")
     b = system.rhs()
     info = SolveInfo(dofs=system.dofs, schur=schur)
-    if restart is None:
-        restart = int(min(40, max(15, KRYLOV_MEMORY_BYTES // (8 * max(b.size, 1)) - 1)))
     bnorm = float(np.linalg.norm(b))
     if bnorm == 0:
         info.converged, info.relative_residual, info.reason = True, 0.0, "zero right-hand side"
@@ -124,6 +123,11 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
     t0 = time.perf_counter()
     P = preconditioner or StokesPreconditioner(system, schur=schur, precision=precision_for(rtol))
     info.setup_seconds = time.perf_counter() - t0
+    # single-precision cycles: flexible GMRES with the preconditioned vectors in float32
+    z_dtype = np.float32 if getattr(P, "precision", "double") == "single" else None
+    if restart is None:
+        per_vector = 8 + (0 if z_dtype is None else 4)
+        restart = int(min(40, max(15, KRYLOV_MEMORY_BYTES // (per_vector * max(b.size, 1)) - 1)))
     matvec = P.matvec
     bar = None
     if progress:
@@ -140,7 +144,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
             if left <= 0:
                 break
             x, _, _ = gmres(matvec, P.apply, b, x0=x, rtol=rtol, restart=restart, maxiter=left,
-                            callback=mon)
+                            callback=mon, z_dtype=z_dtype)
             res = float(np.linalg.norm(b - matvec(x))) / bnorm if np.all(np.isfinite(x)) else float("nan")
             if res <= rtol or mon.reason:
                 break
