@@ -6,20 +6,27 @@ across blocks it uses the values from before the sweep (block Jacobi).  With
 one block it is exactly Gauss-Seidel; results do not depend on timing.
 """
 import numba as nb
+import numpy as np
 
 
-@nb.njit(parallel=True, cache=True)
+_FAST = {"reassoc", "contract"}
+"""Row sums may be reassociated (vectorised); no flag about NaN or Inf, which
+must still come out of a product."""
+
+
+@nb.njit(parallel=True, cache=True, fastmath=_FAST)
 def csr_matvec(indptr, indices, data, x, out):
     n = indptr.shape[0] - 1
+    zero = out.dtype.type(0)  # sum in the output's precision: float32 cycles stay float32
     for i in nb.prange(n):
-        s = 0.0
+        s = zero
         for jj in range(indptr[i], indptr[i + 1]):
             s += data[jj] * x[indices[jj]]
         out[i] = s
     return out
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(parallel=True, cache=True, fastmath=_FAST)
 def csr_residual(indptr, indices, data, x, b, out):
     n = indptr.shape[0] - 1
     for i in nb.prange(n):
@@ -72,3 +79,27 @@ def saddle_matvec(a_ptr, a_idx, a_val, g_ptr, g_idx, g_val, t_ptr, t_idx, t_val,
         out[i] = s
     return out
 
+
+
+@nb.njit(parallel=True, cache=True)
+def compact_rows(cols, vals):
+    """CSR arrays (int32 ``indptr``, ``indices``; ``data``) of per-row tables, column -1 = none."""
+    n, w = cols.shape
+    indptr = np.zeros(n + 1, np.int32)
+    for i in range(n):
+        c = 0
+        for k in range(w):
+            if cols[i, k] >= 0:
+                c += 1
+        indptr[i + 1] = indptr[i] + c
+    nnz = indptr[n]
+    indices = np.empty(nnz, np.int32)
+    data = np.empty(nnz, vals.dtype)
+    for i in nb.prange(n):
+        p = indptr[i]
+        for k in range(w):
+            if cols[i, k] >= 0:
+                indices[p] = cols[i, k]
+                data[p] = vals[i, k]
+                p += 1
+    return indptr, indices, data

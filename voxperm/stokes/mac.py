@@ -50,6 +50,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from . import _kernels as kern
+
 __all__ = ["MacSystem", "assemble"]
 
 WALL_RULES = ("mirror", "corner")
@@ -175,9 +177,10 @@ def _face_sides(fluid, d, periodic, axis):
 
 def _rows_to_csr(cols, vals, ncols):
     """CSR matrix from per-row column/value tables (column -1 = no entry)."""
-    mask = cols >= 0
-    indptr = np.concatenate([[0], np.cumsum(mask.sum(axis=1))])
-    return sp.csr_matrix((vals[mask], cols[mask], indptr), shape=(cols.shape[0], ncols))
+    if cols.size >= 2**31 or ncols >= 2**31:
+        raise ValueError("more than 2**31 unknowns in one block: split the image")
+    indptr, indices, data = kern.compact_rows(cols, vals)
+    return sp.csr_matrix((data, indices, indptr), shape=(cols.shape[0], ncols))
 
 
 def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
