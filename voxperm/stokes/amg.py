@@ -91,7 +91,10 @@ class VCycle:
         self.nblocks = max(1, int(nblocks if nblocks is not None else numba.get_num_threads()))
 
     def __call__(self, b, cycles=None):
-        """Apply ``cycles`` (default: the constructor's) cycles to ``b``; returns a new float64 array."""
+        """Apply ``cycles`` (default: the constructor's) cycles to ``b``.
+
+        Returns a new float64 array (not one of the reused work buffers).
+        """
         cycles = self.cycles if cycles is None else int(cycles)
         b = np.ascontiguousarray(b, dtype=self.dtype)
         x = self._cycle(0, b)

@@ -123,7 +123,8 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
     t0 = time.perf_counter()
     P = preconditioner or StokesPreconditioner(system, schur=schur, precision=precision_for(rtol))
     info.setup_seconds = time.perf_counter() - t0
-    # single-precision cycles: flexible GMRES with the preconditioned vectors in float32
+    # single-precision cycles: flexible GMRES with the preconditioned vectors in float32 and
+    # one Gram-Schmidt pass (the tolerance is >= 1e-6; see voxperm.stokes.krylov)
     z_dtype = np.float32 if getattr(P, "precision", "double") == "single" else None
     if restart is None:
         per_vector = 8 + (0 if z_dtype is None else 4)
@@ -144,7 +145,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
             if left <= 0:
                 break
             x, _, _ = gmres(matvec, P.apply, b, x0=x, rtol=rtol, restart=restart, maxiter=left,
-                            callback=mon, z_dtype=z_dtype)
+                            callback=mon, z_dtype=z_dtype, reorthogonalise=z_dtype is None)
             res = float(np.linalg.norm(b - matvec(x))) / bnorm if np.all(np.isfinite(x)) else float("nan")
             if res <= rtol or mon.reason:
                 break
