@@ -14,28 +14,31 @@ applied as ``p = -S~^{-1} r_p``, ``u = A~^{-1} (r_u - G p)`` with
   ``'lsc'`` (default)
       the diagonally scaled least-squares commutator (w-BFBt),
       ``L^{-1} (G^T D^{-1} A D^{-1} G) L^{-1}`` with ``L = G^T D^{-1} G`` and
-      ``D = diag(A)``, each ``L^{-1}`` two V-cycles (``AMG_OPTIONS``).  It tends to the
+      ``D = diag(A)``; the first ``L^{-1}`` two V-cycles (``AMG_OPTIONS``), the
+      second one (``LSC_OUTER_CYCLES``).  It tends to the
       SIMPLE approximation ``L^{-1}`` where the flow is wall-dominated (tight
       rock) and to the mass-matrix approximation in open pore space, which is
       why it is robust across both.
   ``'simple'``
-      ``L^{-1}`` (one V-cycle): good in tight rock, poor in open packs.
+      ``L^{-1}`` (``AMG_OPTIONS['lap']['cycles']`` V-cycles): good in tight
+      rock, poor in open packs.
   ``'identity'``
       the scaled pressure mass matrix ``I / V``: good in open packs, poor in
       tight rock (hundreds of iterations on Berea sandstone).
 
 The pressure Laplacian ``L`` is the hard block: its conductances ``1/D``
 vary with the number of solid neighbours of each face, and pore bodies joined
-by thin throats give it near-singular modes.  With pyamg's default strength
-threshold (0.25) one V-cycle contracts the error by only ~0.9 per cycle on
-Berea sandstone; threshold 0.1 and two cycles per ``L^{-1}`` took the Stokes
-iterations on a 128³ Berea sub-cube from 58 to 25 and on the 200³ sample
-along z from 63 to 35, and the solve time down by about 40 %.  The velocity
-cycle matters much less (two velocity cycles: 31 instead of 32 iterations).
+by thin throats give it near-singular modes.  Strength threshold 0.1 (pyamg's
+default is 0.25) and two cycles per ``L^{-1}`` took the Stokes iterations on a
+128³ Berea sub-cube from 58 to 25 and on the 200³ sample along z from 63 to
+35, and the solve time down by about 40 %.  The velocity cycle matters much
+less (two velocity cycles: 31 instead of 32 iterations), and so does the
+second ``L^{-1}`` of the LSC product (``LSC_OUTER_CYCLES``).
 
-The cycles run in single precision when ``rtol >= 1e-6``
-(:func:`precision_for`): half the memory of the hierarchies, the same
-iterations, and the Krylov method itself stays in double precision.
+The cycles, and the set-up of their hierarchies, run in single precision
+when ``rtol >= 1e-6`` (:func:`precision_for`): half the memory of the
+hierarchies, the same iterations; the Krylov method stays in double precision
+(flexible GMRES, :mod:`voxperm.stokes.krylov`).
 
 See ``../shared/notes/solver-calibration.md`` and ``benchmarks/`` for measured
 iteration counts.
