@@ -11,8 +11,10 @@ preconditioning the monitored residual is the true residual of ``K x = b``
 The second pass nearly always triggers once GMRES converges, and costs as
 much as the first.  With single-precision cycles (``rtol >= 1e-6``) the
 solver runs one pass (CGS1, as PETSc's default GMRES): on Berea 200³ along x
-the same 34 iterations and residual (7.58e-7) in 60 s instead of 76 s.  The
-true residual is checked after the solve in any case
+the same 34 iterations and residual (7.58e-7), 60 s instead of 76 s in one
+pair of runs (the benchmarks before and after: 75 and 72 s, within this
+machine's scatter; 192³ pack 107 and 90 s).  The true residual is checked
+after the solve in any case
 (:func:`voxperm.stokes.solver.solve_system`).
 
 With ``z_dtype`` the preconditioned vectors ``z_k = M^{-1} v_k`` are kept
