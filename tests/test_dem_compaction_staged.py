@@ -173,3 +173,21 @@ def test_study_cube_follows_the_material(staged):
     assert np.all(np.diff(cs[:, 2]) <= 1e-12)          # the bed only settles
     top_drop = hi[2] - sample_box(gl)[1][2]
     assert 0 < cs[0, 2] - cs[-1, 2] < top_drop
+
+
+def test_stiffening_without_gravity_ramp(spheres_bed, tmp_path):
+    # gravity_ramp=False: the stiffness decades run at 1 g, then the wall loads
+    # the bed.  It must still reach and hold its targets with small overlaps,
+    # and the sample must compact; the option is part of the stage file's
+    # identity (a resume with the other setting is refused).
+    cfg = CompactionConfig(stresses_mpa=(0.0, 1.0, 4.0), gravity_ramp=False)
+    recs = compact(spheres_bed, cfg, tmp_path / "g.h5", progress=False)
+    for r in recs[1:]:
+        assert r["converged"]
+        assert r["wall_stress_mpa"] == pytest.approx(r["stress_mpa"], rel=0.01)
+    assert recs[-1]["mean_overlap_ratio"] < 0.01
+    phi = [r["porosity"] for r in recs]
+    assert phi[2] < phi[1]
+    other = CompactionConfig(stresses_mpa=(0.0, 1.0, 4.0, 8.0))
+    with pytest.raises(ValueError, match="other compaction options"):
+        compact(spheres_bed, other, tmp_path / "g.h5", resume=True, progress=False)

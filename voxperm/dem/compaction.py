@@ -59,6 +59,7 @@ class CompactionConfig:
     lateral_wall_friction: float = 0.0  # lubricated oedometer: no Janssen arching
     lateral: str = "fixed"
     ramp_steps: int = 2000             # relaxation steps per stiffness decade
+    gravity_ramp: bool = True          # raise gravity with the stiffness (stiffen_under_load)
 
     def __post_init__(self):
         s = np.asarray(self.stresses_mpa, float)
@@ -145,6 +146,13 @@ def stiffen_under_load(sim, cfg: CompactionConfig, first_mpa, progress=None):
     remaining decades shrink the overlaps under that load.  Then the top wall
     takes over (servo at the first target) and gravity returns to normal, a
     decade at a time.  Returns the number of steps taken.
+
+    With ``cfg.gravity_ramp = False`` gravity stays at 1 g: the decades shrink
+    the soft overlaps under self-weight alone, and the wall then loads the bed
+    from the top.  In the quick Shenhu-like case (E = 4e9) the amplified
+    gravity (x 4.8e5) and its removal loosened the imaged cube (porosity 0.5547
+    -> 0.5561) and raised k_v by 4-5 % at the first loaded stage; without it
+    the porosity fell to 0.5524 and k_v stayed at 216.8 -> 216.9 mD.
     """
     req = (6.0 * sim.assembly.volume / np.pi) ** (1.0 / 3.0) / 2.0
     kn_target = np.pi * cfg.youngs_modulus * req
@@ -154,7 +162,7 @@ def stiffen_under_load(sim, cfg: CompactionConfig, first_mpa, progress=None):
     g0 = tuple(sim.settings.gravity)
     gmag = float(np.linalg.norm(g0))
     sigma_w = float(np.sum(sim.weight) * gmag / wall_area(sim, w))   # at the floor
-    cap = max(1.0, first_mpa * 1e6 / sigma_w) if sigma_w > 0 else 1.0
+    cap = max(1.0, first_mpa * 1e6 / sigma_w) if sigma_w > 0 and cfg.gravity_ramp else 1.0
     decades = max(0.0, float(np.log10(np.max(kn_target / k0))))
     n = int(np.ceil(decades))
     steps0 = sim.step
@@ -313,7 +321,9 @@ def _finished_stages(path, cfg):
             raise ValueError(f"{path}: not a voxperm stage file; choose another --out")
         old = json.loads(f.attrs.get("compaction", "{}"))
         mine = cfg.to_dict()
-        keep = lambda d: {k: v for k, v in d.items() if k not in ("stresses_mpa", "max_steps_per_stage")}  # noqa
+        defaults = CompactionConfig().to_dict()   # options added later count as their default
+        keep = lambda d: {k: v for k, v in {**defaults, **d}.items()  # noqa: E731
+                          if k not in ("stresses_mpa", "max_steps_per_stage")}
         if keep(old) != keep(mine):
             raise ValueError(f"{path}: made with other compaction options; use the same options "
                              "or another --out")

@@ -16,6 +16,7 @@ A study TOML is a ``voxperm pack`` config (seed, n_particles, [box],
     viscosity = 1e-3
     pnm = false                   # also the pore-network permeability
     youngs_modulus = 7e10         # compaction stiffness (kn = pi E r)
+    gravity_ramp = true           # raise gravity with the stiffness before loading
     max_steps_per_stage = 400000
 
     [quick]                       # overrides for --quick (CI-sized runs)
@@ -53,6 +54,7 @@ class StudyConfig:
     viscosity: float = 1e-3
     pnm: bool = False
     youngs_modulus: float = 7e10
+    gravity_ramp: bool = True
     max_steps_per_stage: int = 400_000
     solve_threads: int = 1
     source: str = ""
