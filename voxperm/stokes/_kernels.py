@@ -80,7 +80,6 @@ def saddle_matvec(a_ptr, a_idx, a_val, g_ptr, g_idx, g_val, t_ptr, t_idx, t_val,
     return out
 
 
-
 @nb.njit(parallel=True, cache=True)
 def compact_rows(cols, vals):
     """CSR arrays (int32 ``indptr``, ``indices``; ``data``) of per-row tables, column -1 = none."""

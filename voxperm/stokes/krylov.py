@@ -58,8 +58,9 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
     reorthogonalise : bool
         Second Gram-Schmidt pass when the new vector lost more than 30 % of
         its norm (CGS2, see the module docstring).  ``False`` is one pass
-        (CGS1, PETSc's default GMRES): enough for ``rtol >= 1e-6``, where the
-        basis' loss of orthogonality stays far below the tolerance.
+        (CGS1, PETSc's default GMRES), used at ``rtol >= 1e-6``: there it gave
+        the same iterations and residual as CGS2 on Berea sandstone, and the
+        caller checks the true residual afterwards.
 
     Returns
     -------
