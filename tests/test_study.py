@@ -109,12 +109,15 @@ def test_serial_failure_is_reported_and_dependants_skipped(tmp_path):
     assert results == {"other": 2}
 
 
-def test_bad_study_config(tmp_path):
+def test_bad_study_config(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[study]\ncube = 1e-5\nnonsense = 3\n")
     assert main(["study", str(bad), "--out", str(tmp_path / "o")]) == 2
     bad.write_text("[study]\nstresses_mpa = [1, 2]\n")
     assert main(["study", str(bad), "--out", str(tmp_path / "o")]) == 2
+    bad.write_text('[study]\ngravity_ramp = "no"\n')
+    assert main(["study", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "gravity_ramp must be true or false" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -192,9 +192,7 @@ class StokesPreconditioner:
         r = np.ascontiguousarray(r, dtype=np.float64)
         ru, rp = r[:self.n_u], r[self.n_u:]
         out = np.empty_like(r)
-        p = out[self.n_u:]
-        p[:] = self.schur_inverse(rp)
-        np.negative(p, out=p)
+        p = np.negative(self.schur_inverse(rp), out=out[self.n_u:])
         ip, ix, d = self._csr["G"]
         self._vel(kern.csr_residual(ip, ix, d, p, ru, self._u), out[:self.n_u])  # A~^-1 (ru - G p)
         return out

@@ -122,6 +122,9 @@ def load_study(path, quick: bool = False) -> StudyConfig:
     if "packing" in study:
         pk = Path(study.pop("packing"))
         kw["packing"] = str(pk if pk.is_absolute() else (p.parent / pk))
+    for k in ("pnm", "gravity_ramp"):
+        if k in study and not isinstance(study[k], bool):
+            raise ConfigError(f"{p}: [study] {k} must be true or false, got {study[k]!r}")
     kw.update(study)
     if kw.get("voxel_size") is not None and "voxels_per_diameter" not in study:
         kw["voxels_per_diameter"] = None

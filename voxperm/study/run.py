@@ -236,7 +236,7 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
     stages_path = out / "stages.h5"
     ccfg = CompactionConfig(stresses_mpa=tuple(cfg.stresses_mpa), youngs_modulus=cfg.youngs_modulus,
                             max_steps_per_stage=cfg.max_steps_per_stage,
-                            gravity_ramp=bool(cfg.gravity_ramp))
+                            gravity_ramp=cfg.gravity_ramp)
     records = compact(str(pack_path), ccfg, str(stages_path), resume=stages_path.exists(),
                       progress=progress)
     _write_json(out / "stages.json", records)
