@@ -18,23 +18,27 @@ __all__ = ["VCycle"]
 class _Level:
     """One level: operator, transfer operators and work buffers of the cycle.
 
-    The buffers are allocated once: a fresh multi-megabyte array per cycle
-    costs more in page faults than the sweep that fills it.
+    The operator is held split for the smoother (diagonal, off-diagonal part
+    inside the ``nblocks`` row blocks, halo between them; see
+    :func:`voxperm.stokes._kernels.split_blocks`), with no other copy.  The
+    buffers are allocated once: a fresh multi-megabyte array per cycle costs
+    more in page faults than the sweep that fills it.
     """
 
-    def __init__(self, A, P=None, R=None, dtype=np.float64):
-        A = A.tocsr()
-        self.A = _csr(A, dtype)
-        self.diag = A.diagonal().astype(dtype)
+    def __init__(self, A, P=None, R=None, dtype=np.float64, nblocks=1):
+        ip, ix, d = _csr(A, dtype)
+        diag, mid, inner, halo = kern.split_blocks(ip, ix, d, nblocks)
+        self.parts = (diag, mid, *inner, *halo)   # the kernels' leading arguments
+        self.nnz = d.size
         self.n = A.shape[0]
         self.P = None if P is None else _csr(P, dtype)
         self.R = None if R is None else _csr(R, dtype)
         self.nc = None if P is None else P.shape[1]
         self.x = np.empty(self.n, dtype)     # this level's correction
-        self.b = np.empty(self.n, dtype)     # its right-hand side (restricted residual)
+        self.b = np.empty(self.n, dtype)     # its right-hand side (level 0: the input, converted)
         self.r = np.empty(self.n, dtype)     # residual
         self.px = np.empty(self.n, dtype)    # prolongated coarse correction
-        self.tmp = np.empty(self.n, dtype)   # Gauss-Seidel's copy of x
+        self.tmp = np.empty(self.n, dtype)   # the backward sweep's right-hand side less the halo
 
 
 def _csr(M, dtype=np.float64):
@@ -77,34 +81,46 @@ class VCycle:
         else:
             ml = pyamg.smoothed_aggregation_solver(M, max_coarse=max_coarse, **options)
         self.cycles = int(cycles)
+        # Gauss-Seidel blocks: the caller's thread count unless given (numba's
+        # count is per thread, so a hierarchy built in a worker thread must be told)
+        self.nblocks = max(1, int(nblocks if nblocks is not None else numba.get_num_threads()))
         self.levels = []
         for k, lev in enumerate(ml.levels):
             if k < len(ml.levels) - 1:
                 R = lev.R if getattr(lev, "R", None) is not None else lev.P.T
-                self.levels.append(_Level(lev.A, lev.P, R, self.dtype))
+                self.levels.append(_Level(lev.A, lev.P, R, self.dtype, self.nblocks))
             else:
-                self.levels.append(_Level(lev.A, dtype=self.dtype))
+                self.levels.append(_Level(lev.A, dtype=self.dtype, nblocks=self.nblocks))
         self._coarse_A = ml.levels[-1].A
         self._coarse = ml.coarse_solver
-        # Gauss-Seidel blocks: the caller's thread count unless given (numba's
-        # count is per thread, so a hierarchy built in a worker thread must be told)
-        self.nblocks = max(1, int(nblocks if nblocks is not None else numba.get_num_threads()))
+        self._acc = None   # sum and residual of the fine level when cycles > 1 (made on demand)
 
-    def __call__(self, b, cycles=None):
+    def __call__(self, b, cycles=None, out=None):
         """Apply ``cycles`` (default: the constructor's) cycles to ``b``.
 
-        Returns a new float64 array (not one of the reused work buffers).
+        The result is written into ``out`` (any float dtype) when given, else
+        into a new float64 array; never one of the reused work buffers.  The
+        input is converted into a work buffer, so no array is allocated per
+        call: on a virtual machine a fresh 46 MB array costs about 30 ms of
+        page faults (measured here), more than the copy itself.
         """
         cycles = self.cycles if cycles is None else int(cycles)
-        b = np.ascontiguousarray(b, dtype=self.dtype)
+        top = self.levels[0]
+        np.copyto(top.b, b, casting="same_kind")   # level 0's b buffer is otherwise unused
+        b = top.b
         x = self._cycle(0, b)
         if cycles > 1 and len(self.levels) > 1:
-            x = x.copy()
-            ip, ix, d = self.levels[0].A
-            r = np.empty_like(b)
+            if self._acc is None:
+                self._acc = (np.empty_like(b), np.empty_like(b))
+            acc, r = self._acc
+            np.copyto(acc, x)
             for _ in range(cycles - 1):  # stationary iteration: still a fixed linear operator
-                x += self._cycle(0, kern.csr_residual(ip, ix, d, x, b, r))
-        return np.array(x, dtype=np.float64)
+                acc += self._cycle(0, kern.split_residual(*top.parts, acc, b, r))
+            x = acc
+        if out is None:
+            return np.array(x, dtype=np.float64)
+        np.copyto(out, x, casting="same_kind")
+        return out
 
     def _cycle(self, k, b):
         """One V(1,1) cycle on level ``k``; the result lives in that level's buffer ``x``."""
@@ -113,13 +129,11 @@ class VCycle:
             xc = self._coarse(self._coarse_A, b.astype(np.float64))
             lev.x[:] = np.ravel(xc)
             return lev.x
-        ip, ix, d = lev.A
-        x = lev.x
-        x[:] = 0
-        kern.block_gauss_seidel(ip, ix, d, lev.diag, x, b, lev.tmp, self.nblocks, True)
-        r = kern.csr_residual(ip, ix, d, x, b, lev.r)
+        x = lev.x   # the forward sweep from zero writes every entry: no need to clear it
+        # forward sweep from zero, and the residual, in one pass
+        r = kern.gs_forward_from_zero(*lev.parts, b, x, lev.r, self.nblocks)[1]
         coarse = self.levels[k + 1]
         ec = self._cycle(k + 1, kern.csr_matvec(*lev.R, r, coarse.b))
         x += kern.csr_matvec(*lev.P, ec, lev.px)
-        kern.block_gauss_seidel(ip, ix, d, lev.diag, x, b, lev.tmp, self.nblocks, False)
+        kern.gs_backward(*lev.parts, b, x, lev.tmp, self.nblocks)
         return x

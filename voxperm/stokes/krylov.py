@@ -39,7 +39,10 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
     Parameters
     ----------
     matvec, precond : callable
-        ``v -> K v`` and ``v -> M^{-1} v``.
+        ``v -> K v`` and ``v -> M^{-1} v``.  Either may hand back the same
+        work array on every call (no allocation per iteration): gmres copies
+        what it keeps before the next call, and may overwrite what
+        ``matvec`` returned.
     b : ndarray
     x0 : ndarray, optional
     rtol : float
@@ -77,6 +80,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
     m = int(restart)
     V = np.empty((m + 1, n))
     Z = None if z_dtype is None else np.empty((m, n), dtype=z_dtype)
+    tmp = np.empty(n)   # one work vector: temporaries would cost page faults every iteration
     it = 0
     rel = np.inf
     stop = False
@@ -86,7 +90,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
         rel = beta / bnorm
         if rel <= rtol:
             break
-        V[0] = r / beta
+        np.divide(r, beta, out=V[0])
         H = np.zeros((m + 1, m))
         cs, sn = np.zeros(m), np.zeros(m)
         g = np.zeros(m + 1)
@@ -100,11 +104,11 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
                 w = matvec(Z[k])
             wn = np.linalg.norm(w)
             h = V[:k + 1] @ w
-            w -= h @ V[:k + 1]
+            w -= np.dot(h, V[:k + 1], out=tmp)
             hn = np.linalg.norm(w)
             if reorthogonalise and hn < 0.7 * wn:  # cancellation: a second pass
                 h2 = V[:k + 1] @ w
-                w -= h2 @ V[:k + 1]
+                w -= np.dot(h2, V[:k + 1], out=tmp)
                 h += h2
                 hn = np.linalg.norm(w)
             H[:k + 1, k] = h
@@ -133,7 +137,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
             x += precond(y @ V[:kk])  # fixed preconditioner: one extra application per cycle
         else:
             for i in range(kk):
-                x += y[i] * Z[i]
+                x += np.multiply(Z[i], y[i], out=tmp)
         if rel <= rtol:
             break
     return x, it, rel

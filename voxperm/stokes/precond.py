@@ -147,7 +147,12 @@ class StokesPreconditioner:
             built = [f.result() for f in [ex.submit(j) for j in jobs]]
         self._lap = built.pop(0) if len(built) > len(comps) else None
         self._vel_cycles = built
-        self._u = np.empty(self.n_u)   # work vector of the velocity block (not thread-safe)
+        # work vectors, allocated once (fresh multi-megabyte arrays cost page faults on
+        # every call); they make the preconditioner not thread-safe
+        self._u = np.empty(self.n_u)        # velocity block: ru - G p, then LSC's D^-1 A D^-1 G y
+        self._u2 = np.empty(self.n_u)
+        self._p = np.empty(self.n_p)        # pressure block: L^-1 rp, then the LSC product
+        self._p2 = np.empty(self.n_p)
 
         self._csr = {name: _arrays(getattr(self, name)) for name in ("A", "G", "GT")}
 
@@ -163,36 +168,42 @@ class StokesPreconditioner:
         sl = self._vel_slices
         for k, V in enumerate(self._vel_cycles):
             if V is not None:
-                out[sl[k]:sl[k + 1]] = V(r[sl[k]:sl[k + 1]])
+                V(r[sl[k]:sl[k + 1]], out=out[sl[k]:sl[k + 1]])
         return out
 
-    def _mul(self, name, x):
+    def _mul(self, name, x, out=None):
         """Sparse product on all cores (numba), same result as ``self.<name> @ x``."""
         ip, ix, d = self._csr[name]
-        return kern.csr_matvec(ip, ix, d, np.ascontiguousarray(x), np.empty(ip.shape[0] - 1))
+        out = np.empty(ip.shape[0] - 1) if out is None else out
+        return kern.csr_matvec(ip, ix, d, np.ascontiguousarray(x), out)
 
-    def matvec(self, x: np.ndarray) -> np.ndarray:
-        """The saddle-point operator ``[[A, G], [G^T, 0]] x`` (no assembled copy)."""
+    def matvec(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The saddle-point operator ``[[A, G], [G^T, 0]] x`` (no assembled copy), into ``out``."""
         c = self._csr  # x may be float32 (the stored vectors of flexible GMRES)
-        return kern.saddle_matvec(*c["A"], *c["G"], *c["GT"], np.ascontiguousarray(x),
-                                  np.empty(self.n_u + self.n_p))
+        out = np.empty(self.n_u + self.n_p) if out is None else out
+        return kern.saddle_matvec(*c["A"], *c["G"], *c["GT"], np.ascontiguousarray(x), out)
 
-    def schur_inverse(self, rp: np.ndarray) -> np.ndarray:
-        """Approximate ``(G^T A^{-1} G)^{-1} rp``."""
+    def schur_inverse(self, rp: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Approximate ``(G^T A^{-1} G)^{-1} rp``, into ``out`` (a new array if None)."""
+        out = np.empty(self.n_p) if out is None else out
         if self.schur == "identity" or self._lap is None:
-            return rp / self.cell_volume
-        y = self._lap(rp)
+            return np.divide(rp, self.cell_volume, out=out)
         if self.schur == "simple":
-            return y
-        z = self._mul("GT", self.Dinv * self._mul("A", self.Dinv * self._mul("G", y)))
-        return self._lap(z, cycles=LSC_OUTER_CYCLES)
+            return self._lap(rp, out=out)
+        y = self._lap(rp, out=self._p)
+        u = self._mul("G", y, out=self._u)
+        u *= self.Dinv
+        u = self._mul("A", u, out=self._u2)
+        u *= self.Dinv
+        return self._lap(self._mul("GT", u, out=self._p2), cycles=LSC_OUTER_CYCLES, out=out)
 
-    def apply(self, r: np.ndarray) -> np.ndarray:
-        """Apply the block upper-triangular preconditioner to a residual."""
+    def apply(self, r: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Apply the block upper-triangular preconditioner to a residual, into ``out``."""
         r = np.ascontiguousarray(r, dtype=np.float64)
         ru, rp = r[:self.n_u], r[self.n_u:]
-        out = np.empty_like(r)
-        p = np.negative(self.schur_inverse(rp), out=out[self.n_u:])
+        out = np.empty_like(r) if out is None else out
+        p = self.schur_inverse(rp, out=out[self.n_u:])
+        np.negative(p, out=p)
         ip, ix, d = self._csr["G"]
         self._vel(kern.csr_residual(ip, ix, d, p, ru, self._u), out[:self.n_u])  # A~^-1 (ru - G p)
         return out

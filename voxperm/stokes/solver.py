@@ -129,7 +129,17 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
     if restart is None:
         per_vector = 8 + (0 if z_dtype is None else 4)
         restart = int(min(40, max(15, KRYLOV_MEMORY_BYTES // (per_vector * max(b.size, 1)) - 1)))
-    matvec = P.matvec
+    # the operator and the preconditioner write into work vectors of their own:
+    # no allocation per iteration (see voxperm.stokes.krylov)
+    n = b.size
+    kbuf, mbuf = np.empty(n), np.empty(n)
+
+    def matvec(v):
+        return P.matvec(v, out=kbuf)
+
+    def precond(v):
+        return P.apply(v, out=mbuf)
+
     bar = None
     if progress:
         from tqdm import tqdm
@@ -144,7 +154,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
             left = maxiter - len(mon.hist)
             if left <= 0:
                 break
-            x, _, _ = gmres(matvec, P.apply, b, x0=x, rtol=rtol, restart=restart, maxiter=left,
+            x, _, _ = gmres(matvec, precond, b, x0=x, rtol=rtol, restart=restart, maxiter=left,
                             callback=mon, z_dtype=z_dtype, reorthogonalise=z_dtype is None)
             res = float(np.linalg.norm(b - matvec(x))) / bnorm if np.all(np.isfinite(x)) else float("nan")
             if res <= rtol or mon.reason:
