@@ -90,3 +90,72 @@ def test_flexible_gmres_residual_is_the_true_one_with_a_rounding_preconditioner(
     true = np.linalg.norm(b - K @ x) / np.linalg.norm(b)
     assert rel <= 1e-6 and it < 40
     assert abs(true - rel) < 1e-12
+
+
+def _reference_hybrid_gs(A, b, x, nblocks, forward):
+    """Block-hybrid Gauss-Seidel written out plainly: Gauss-Seidel inside each
+    block of rows, the values from before the sweep for the other blocks."""
+    A = A.tocsr()
+    n = A.shape[0]
+    size = -(-n // nblocks)
+    old = x.copy()
+    x = x.copy()
+    for blk in range(nblocks):
+        lo, hi = blk * size, min(n, (blk + 1) * size)
+        rows = range(lo, hi) if forward else range(hi - 1, lo - 1, -1)
+        for i in rows:
+            s, d = b[i], 0.0
+            for jj in range(A.indptr[i], A.indptr[i + 1]):
+                j, a = A.indices[jj], A.data[jj]
+                if j == i:
+                    d += a
+                else:
+                    s -= a * (x[j] if lo <= j < hi else old[j])
+            x[i] = s / d
+    return x
+
+
+@pytest.mark.parametrize("nblocks", [1, 2, 3])
+def test_split_gauss_seidel_kernels_match_the_plain_sweep(nblocks):
+    # The cycle's smoother holds the matrix split (diagonal, in-block part
+    # sorted by column with a mid pointer, halo) and fuses the first sweep
+    # from zero with the residual.  Same arithmetic as the plain sweep up to
+    # the order of the sums: 1e-12 relative in double precision.  The matrix
+    # is unsymmetric, with unsorted rows, duplicate diagonal entries and
+    # couplings across blocks, so every branch of the split is exercised.
+    from voxperm.stokes import _kernels as kern
+
+    rng = np.random.default_rng(nblocks)
+    n = 200
+    M = sp.random(n, n, density=0.04, random_state=rng, format="coo")
+    M = sp.coo_matrix((-np.abs(M.data), (M.row, M.col)), shape=(n, n))
+    rowsum = np.asarray(abs(M).sum(axis=1)).ravel()
+    D = sp.coo_matrix((np.concatenate([rowsum, np.ones(n)]),
+                       (np.r_[np.arange(n), np.arange(n)], np.r_[np.arange(n), np.arange(n)])),
+                      shape=(n, n))
+    A = sp.csr_matrix(M.tocsr() + sp.csr_matrix(D))  # duplicates summed here; add unsorted ones
+    perm = rng.permutation(A.nnz)
+    rows = np.repeat(np.arange(n), np.diff(A.indptr))
+    order = np.lexsort((perm, rows))                  # shuffle the entries inside each row
+    A = sp.csr_matrix((A.data[order], A.indices[order], A.indptr), shape=(n, n))
+    assert not A.has_sorted_indices
+    b = rng.standard_normal(n)
+
+    diag, mid, inner, halo = kern.split_blocks(A.indptr, A.indices, A.data, nblocks)
+    parts = (diag, mid, *inner, *halo)
+    np.testing.assert_allclose(diag, A.diagonal(), rtol=1e-15)
+
+    x = np.full(n, np.nan)           # the sweep from zero needs no cleared x
+    r = np.empty(n)
+    kern.gs_forward_from_zero(*parts, b, x, r, nblocks)
+    ref = _reference_hybrid_gs(A, b, np.zeros(n), nblocks, True)
+    np.testing.assert_allclose(x, ref, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(r, b - A @ ref, rtol=1e-10, atol=1e-12)
+
+    x0 = rng.standard_normal(n)
+    x = x0.copy()
+    kern.gs_backward(*parts, b, x, np.empty(n), nblocks)
+    np.testing.assert_allclose(x, _reference_hybrid_gs(A, b, x0, nblocks, False), rtol=1e-12, atol=1e-14)
+
+    np.testing.assert_allclose(kern.split_residual(*parts, x0, b, np.empty(n)), b - A @ x0,
+                               rtol=1e-12, atol=1e-12)

@@ -131,7 +131,10 @@ class StokesPreconditioner:
         self.cell_volume = system.cell_volume
         # The hierarchies are independent: one per velocity component (the
         # components are uncoupled) and the pressure Laplacian, built in
-        # threads (pyamg and scipy.sparse release the GIL: 1.9x on 2 cores).
+        # threads.  pyamg's C++ core holds the GIL (measured: two RS splittings in two
+        # threads took 1.25x the time of one after the other), so only the scipy and
+        # numba parts overlap: on Berea 200³ the four pyamg builds took 20 s one after
+        # the other, the whole set-up 14 s in two threads.
         # Direct interpolation for the (M-matrix) viscous blocks: 1/3 of the
         # set-up of classical interpolation for ~10 % more iterations.
         comps = [a.tocsr() for a in system.A]
