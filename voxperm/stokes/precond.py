@@ -152,10 +152,10 @@ class StokesPreconditioner:
         self._vel_cycles = built
         # work vectors, allocated once (fresh multi-megabyte arrays cost page faults on
         # every call); they make the preconditioner not thread-safe
-        self._u = np.empty(self.n_u)        # velocity block: ru - G p, then LSC's D^-1 A D^-1 G y
-        self._u2 = np.empty(self.n_u)
-        self._p = np.empty(self.n_p)        # pressure block: L^-1 rp, then the LSC product
-        self._p2 = np.empty(self.n_p)
+        self._u = np.empty(self.n_u)    # LSC's D^-1 G y, then apply's ru - G p
+        self._u2 = np.empty(self.n_u)   # LSC's D^-1 A D^-1 G y
+        self._p = np.empty(self.n_p)    # LSC's y = L^-1 rp
+        self._p2 = np.empty(self.n_p)   # LSC's G^T D^-1 A D^-1 G y, the second L^-1's input
 
         self._csr = {name: _arrays(getattr(self, name)) for name in ("A", "G", "GT")}
 
