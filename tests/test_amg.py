@@ -92,6 +92,52 @@ def test_flexible_gmres_residual_is_the_true_one_with_a_rounding_preconditioner(
     assert abs(true - rel) < 1e-12
 
 
+def test_float32_basis_kernels_match_numpy_in_double():
+    # h = V @ w and w -= h @ V for a float32 basis, summed in double without
+    # an upcast copy of V; n is not a multiple of the kernels' chunk (8192), so
+    # the last partial chunk is exercised.  The products of float32 and float64
+    # numbers are exact in double before rounding, only the order of the sums
+    # differs from BLAS: agreement to 1e-12 relative.
+    from voxperm.stokes._kernels import basis_dot, basis_subtract
+
+    rng = np.random.default_rng(7)
+    n, k = 20000 + 37, 5
+    V = rng.standard_normal((k + 2, n)).astype(np.float32)
+    w = rng.standard_normal(n)
+    ref_h = V[:k].astype(np.float64) @ w
+    h = basis_dot(V, k, w, np.empty(k))
+    assert np.allclose(h, ref_h, rtol=1e-12, atol=0)
+    ref_w = w - ref_h @ V[:k].astype(np.float64)
+    basis_subtract(V, k, h, w)
+    assert np.allclose(w, ref_w, rtol=1e-12, atol=1e-12 * np.abs(ref_w).max())
+
+
+def test_gmres_with_a_float32_basis_matches_the_double_basis():
+    # With single-precision cycles the orthonormal basis V may be float32 too:
+    # K Z = V H then holds to single round-off (each stored unit vector is
+    # off by ~6e-8 relative), so the Arnoldi estimate may drift from the true
+    # residual by about that much times the square root of the Krylov dimension
+    # (rounding errors adding up like a random walk): 4e-7 for <= 40 steps.
+    from voxperm.stokes.krylov import Workspace, gmres
+
+    K = _poisson(12) + sp.diags(np.linspace(0, 3, 12**3))
+    b = np.random.default_rng(4).standard_normal(K.shape[0])
+    V = VCycle(K.tocsr(), max_coarse=50, dtype=np.float32)
+    out = {}
+    for vd in (np.float64, np.float32):
+        ws = Workspace(K.shape[0], 40, np.float32, v_dtype=vd)
+        x, it, rel = gmres(lambda v: K @ v, V, b, rtol=1e-6, workspace=ws)
+        out[vd] = (x, it, rel, np.linalg.norm(b - K @ x) / np.linalg.norm(b))
+    x64, it64, _, true64 = out[np.float64]
+    x32, it32, rel32, true32 = out[np.float32]
+    assert abs(it32 - it64) <= 1 and rel32 <= 1e-6
+    assert abs(true32 - rel32) < 4e-7
+    # both solutions are within the tolerance of the exact one (rtol times the condition)
+    assert np.linalg.norm(x32 - x64) / np.linalg.norm(x64) < 1e-4
+    with pytest.raises(ValueError, match="flexible"):
+        gmres(lambda v: K @ v, V, b, workspace=Workspace(K.shape[0], 10, None, v_dtype=np.float32))
+
+
 def _reference_hybrid_gs(A, b, x, nblocks, forward):
     """Block-hybrid Gauss-Seidel written out plainly: Gauss-Seidel inside each
     block of rows, the values from before the sweep for the other blocks."""

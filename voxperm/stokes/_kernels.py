@@ -220,3 +220,44 @@ def compact_rows(cols, vals):
                 data[p] = vals[i, k]
                 p += 1
     return indptr, indices, data
+
+
+_CHUNK = 8192
+"""Entries per task of the basis kernels: a chunk of ``w`` stays in cache across the rows."""
+
+
+@nb.njit(parallel=True, cache=True)
+def basis_dot(V, k, w, h):
+    """``h[:k] = V[:k] @ w`` summed in double for a float32 basis ``V`` (no upcast copy)."""
+    n = w.shape[0]
+    nch = (n + _CHUNK - 1) // _CHUNK
+    part = np.zeros((nch, k))
+    for c in nb.prange(nch):
+        lo = c * _CHUNK
+        hi = min(n, lo + _CHUNK)
+        for j in range(k):
+            s = 0.0
+            for i in range(lo, hi):
+                s += V[j, i] * w[i]
+            part[c, j] = s
+    for j in range(k):
+        s = 0.0
+        for c in range(nch):
+            s += part[c, j]
+        h[j] = s
+    return h
+
+
+@nb.njit(parallel=True, cache=True)
+def basis_subtract(V, k, h, w):
+    """``w -= h[:k] @ V[:k]`` in double for a float32 basis ``V``."""
+    n = w.shape[0]
+    nch = (n + _CHUNK - 1) // _CHUNK
+    for c in nb.prange(nch):
+        lo = c * _CHUNK
+        hi = min(n, lo + _CHUNK)
+        for j in range(k):
+            hj = h[j]
+            for i in range(lo, hi):
+                w[i] -= hj * V[j, i]
+    return w

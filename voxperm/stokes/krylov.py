@@ -24,16 +24,62 @@ update is ``x += Z y``.  That is what a single-precision preconditioner needs:
 its cycles are a linear operator only to ~1e-7 relative, so applying it once
 more to ``V y`` (the right-preconditioned update) gave true residuals up to
 3x the Arnoldi estimate on Berea sandstone and a restart of 3 iterations.
+
+The orthonormal basis ``V`` may then be stored in float32 as well (the
+Gram-Schmidt sums are taken in double, :func:`voxperm.stokes._kernels.basis_dot`):
+``K Z = V H`` then holds to single round-off, ~1e-7 relative, ten times below the
+loosest tolerance that uses single-precision cycles (1e-6), and the true
+residual is checked afterwards.  On Berea 200³ along z: the same 33 iterations,
+true residual 9.971e-7 against 9.966e-7 with a double basis, and 1.8 s less
+in a pair of runs on recycled memory (a third less basis memory to map).
+End to end (four interleaved pairs of fresh processes, Berea x and z) peak
+memory fell from 5.25-5.42 GB to 4.55-4.66 GB; the totals, 53.6-74.5 s
+against 56.7-60.6 s, are within this machine's scatter.
 """
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["gmres"]
+from ._kernels import basis_dot, basis_subtract
+
+__all__ = ["Workspace", "gmres"]
+
+
+class Workspace:
+    """The GMRES basis, allocated once and reusable across restarts and calls.
+
+    Parameters
+    ----------
+    n : int
+        Length of the vectors (degrees of freedom).
+    restart : int
+        Krylov vectors per cycle: ``V`` holds ``restart + 1`` vectors of
+        ``v_dtype``, ``Z`` (flexible GMRES) ``restart`` vectors of ``z_dtype``.
+    z_dtype : numpy dtype, optional
+        Type of the stored preconditioned vectors; None: no ``Z``.
+    v_dtype : numpy dtype
+        Type of the orthonormal basis.  float32 only with ``z_dtype`` (see the
+        module docstring).
+
+    Notes
+    -----
+    The basis is the largest allocation of a solve: Berea 200³ along z has
+    5.8 M unknowns, 70 MB per iteration with a double ``V`` and float32 ``Z``,
+    47 MB with both in float32.  On the 2-core reference VM fresh memory costs
+    about 3 s per GB to map (``README.md``, where the time goes), so the
+    basis is allocated once per solve and reused by every restart.
+    """
+
+    def __init__(self, n, restart, z_dtype=None, v_dtype=np.float64):
+        self.n, self.restart = int(n), int(restart)
+        self.z_dtype = None if z_dtype is None else np.dtype(z_dtype)
+        self.V = np.empty((self.restart + 1, self.n), dtype=v_dtype)
+        self.Z = None if z_dtype is None else np.empty((self.restart, self.n), dtype=z_dtype)
+        self.tmp = np.empty(self.n)
 
 
 def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, callback=None,
-          z_dtype=None, reorthogonalise=True):
+          z_dtype=None, reorthogonalise=True, workspace=None):
     """Solve ``K x = b`` with right-preconditioned restarted GMRES.
 
     Parameters
@@ -64,6 +110,9 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
         (CGS1, PETSc's default GMRES), used at ``rtol >= 1e-6``: there it gave
         the same iterations and residual as CGS2 on Berea sandstone, and the
         caller checks the true residual afterwards.
+    workspace : Workspace, optional
+        Basis to use (its ``restart`` and ``z_dtype`` replace the arguments);
+        default: a fresh one.
 
     Returns
     -------
@@ -77,10 +126,23 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
     x = np.zeros(n) if x0 is None else x0.copy()
     if bnorm == 0:
         return x, 0, 0.0
-    m = int(restart)
-    V = np.empty((m + 1, n))
-    Z = None if z_dtype is None else np.empty((m, n), dtype=z_dtype)
-    tmp = np.empty(n)   # one work vector: temporaries would cost page faults every iteration
+    ws = Workspace(n, restart, z_dtype) if workspace is None else workspace
+    if ws.n != n:
+        raise ValueError(f"GMRES workspace holds vectors of {ws.n}, the system has {n} unknowns")
+    m, V, Z = ws.restart, ws.V, ws.Z
+    if V.dtype != np.float64 and Z is None:
+        raise ValueError("a single-precision GMRES basis needs the flexible form (z_dtype)")
+    tmp = ws.tmp   # one work vector: temporaries would cost page faults every iteration
+    if V.dtype == np.float64:
+        def project(k, w):   # one classical Gram-Schmidt pass against V[:k] (BLAS)
+            h = V[:k] @ w
+            w -= np.dot(h, V[:k], out=tmp)
+            return h
+    else:
+        def project(k, w):   # the same with a float32 basis, summed in double
+            h = basis_dot(V, k, w, np.empty(k))
+            basis_subtract(V, k, h, w)
+            return h
     it = 0
     rel = np.inf
     stop = False
@@ -103,13 +165,10 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
                 Z[k] = precond(V[k])
                 w = matvec(Z[k])
             wn = np.linalg.norm(w)
-            h = V[:k + 1] @ w
-            w -= np.dot(h, V[:k + 1], out=tmp)
+            h = project(k + 1, w)
             hn = np.linalg.norm(w)
             if reorthogonalise and hn < 0.7 * wn:  # cancellation: a second pass
-                h2 = V[:k + 1] @ w
-                w -= np.dot(h2, V[:k + 1], out=tmp)
-                h += h2
+                h += project(k + 1, w)
                 hn = np.linalg.norm(w)
             H[:k + 1, k] = h
             H[k + 1, k] = hn

@@ -29,7 +29,7 @@ from ..io.images import ImageError, check_pore, parse_voxel_size
 from ..porespace import AXES, axis_index, flowing_fluid, percolating_fluid_periodic
 from .mac import _shift, assemble
 from .precond import StokesPreconditioner, precision_for
-from .solver import solve_system
+from .solver import krylov_workspace, solve_system
 
 __all__ = ["AxisResult", "PermeabilityResult", "permeability", "P_ATM"]
 
@@ -267,6 +267,7 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
     results, fields = {}, {}
     tensor = np.zeros((3, 3)) if (bc == "periodic" and len(axes) == 3) else None
     cache = {}
+    ws = None
     for a in axes:
         name = AXES[a]
         t0 = time.perf_counter()
@@ -292,8 +293,13 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
                 cache = {key: pre}
         setup = time.perf_counter() - ts
         system.release_matrices()
+        if ws is None or ws.n != system.dofs:
+            ws = None
+            ws = krylov_workspace(system.dofs, pre.precision)
         x, info = solve_system(system, rtol=rtol, maxiter=maxiter, schur=schur,
-                               preconditioner=pre, progress=progress, label=name)
+                               preconditioner=pre, progress=progress, label=name, workspace=ws)
+        if key is None:   # walls: the next axis has other unknowns; periodic: reuse the mapped basis
+            ws = None
         info.setup_seconds += setup
         us, p = system.split(x)
         n_a = shape[a]

@@ -7,13 +7,32 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .krylov import gmres
+from .krylov import Workspace, gmres
 from .precond import StokesPreconditioner, precision_for
 
-__all__ = ["ConvergenceError", "SolveInfo", "solve_system", "KRYLOV_MEMORY_BYTES"]
+__all__ = ["ConvergenceError", "SolveInfo", "solve_system", "krylov_workspace",
+           "KRYLOV_MEMORY_BYTES"]
 
 KRYLOV_MEMORY_BYTES = 4 * 1024**3
 """Memory budget of the GMRES basis used to choose the default restart length."""
+
+
+def krylov_workspace(dofs: int, precision: str, restart: int | None = None) -> Workspace:
+    """The GMRES basis for a solve of ``dofs`` unknowns with cycles in ``precision``.
+
+    Single-precision cycles (:func:`~voxperm.stokes.precond.precision_for`) mean
+    flexible GMRES with the preconditioned vectors and the orthonormal basis
+    stored in float32 (:mod:`voxperm.stokes.krylov`).  The default ``restart``
+    is 40, reduced so that the basis stays within ``KRYLOV_MEMORY_BYTES``
+    (4 GB), but not below 15.
+    """
+    single = precision == "single"
+    z_dtype = np.float32 if single else None
+    v_dtype = np.float32 if single else np.float64
+    if restart is None:
+        per_vector = 8   # bytes: one double V, or a float32 V and a float32 Z
+        restart = int(min(40, max(15, KRYLOV_MEMORY_BYTES // (per_vector * max(dofs, 1)) - 1)))
+    return Workspace(dofs, restart, z_dtype, v_dtype=v_dtype)
 
 
 class ConvergenceError(RuntimeError):
@@ -73,7 +92,8 @@ class _Monitor:
 
 def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int | None = None,
                  schur: str = "lsc", preconditioner: StokesPreconditioner | None = None,
-                 progress: bool = False, stall_window: int = 300, label: str = ""):
+                 progress: bool = False, stall_window: int = 300, label: str = "",
+                 workspace: Workspace | None = None):
     """Solve ``K x = b`` for a :class:`~voxperm.stokes.mac.MacSystem`.
 
     Restarted GMRES (:mod:`voxperm.stokes.krylov`; right-preconditioned, so
@@ -90,8 +110,8 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
         Maximum number of Krylov iterations in all.
     restart : int, optional
         GMRES restart length (memory: ``restart + 1`` vectors of ``dofs``
-        doubles, plus ``restart`` float32 vectors with single-precision
-        cycles).  Default: 40, reduced so that the basis stays within
+        doubles, or with single-precision cycles ``2 restart + 1`` float32
+        vectors).  Default: 40, reduced so that the basis stays within
         ``KRYLOV_MEMORY_BYTES`` (4 GB), but not below 15.
     schur : str
         Pressure Schur approximation, see :mod:`voxperm.stokes.precond`.
@@ -99,6 +119,10 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
         Reuse a preconditioner built for the same matrix.
     progress : bool
         Show a tqdm bar of iterations.
+    workspace : Workspace, optional
+        GMRES basis from :func:`krylov_workspace` (its restart replaces
+        ``restart``), e.g. one already used by a solve of the same size, whose
+        pages are mapped.
 
     Returns
     -------
@@ -121,14 +145,17 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
         info.converged, info.relative_residual, info.reason = True, 0.0, "zero right-hand side"
         return np.zeros_like(b), info
     t0 = time.perf_counter()
-    P = preconditioner or StokesPreconditioner(system, schur=schur, precision=precision_for(rtol))
+    precision = (precision_for(rtol) if preconditioner is None
+                 else getattr(preconditioner, "precision", "double"))
+    ws = workspace or krylov_workspace(system.dofs, precision, restart)
+    P = preconditioner or StokesPreconditioner(system, schur=schur, precision=precision)
     info.setup_seconds = time.perf_counter() - t0
     # single-precision cycles: flexible GMRES with the preconditioned vectors in float32 and
     # one Gram-Schmidt pass (the tolerance is >= 1e-6; see voxperm.stokes.krylov)
-    z_dtype = np.float32 if getattr(P, "precision", "double") == "single" else None
-    if restart is None:
-        per_vector = 8 + (0 if z_dtype is None else 4)
-        restart = int(min(40, max(15, KRYLOV_MEMORY_BYTES // (per_vector * max(b.size, 1)) - 1)))
+    z_dtype = np.float32 if precision == "single" else None
+    if (ws.Z is None) != (z_dtype is None) or ws.n != b.size:
+        raise ValueError(f"the GMRES workspace ({ws.n} unknowns, stored vectors {ws.z_dtype}) does "
+                         f"not fit this solve ({b.size}, {z_dtype}): make it with krylov_workspace")
     # the operator and the preconditioner write into work vectors of their own:
     # no allocation per iteration (see voxperm.stokes.krylov)
     n = b.size
@@ -137,7 +164,12 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
     def matvec(v):
         return P.matvec(v, out=kbuf)
 
+    vbuf = np.empty(n) if ws.V.dtype != np.float64 else None
+
     def precond(v):
+        if v.dtype != np.float64:   # a float32 basis vector: widen into a buffer, no allocation
+            np.copyto(vbuf, v)
+            v = vbuf
         return P.apply(v, out=mbuf)
 
     bar = None
@@ -154,8 +186,8 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
             left = maxiter - len(mon.hist)
             if left <= 0:
                 break
-            x, _, _ = gmres(matvec, precond, b, x0=x, rtol=rtol, restart=restart, maxiter=left,
-                            callback=mon, z_dtype=z_dtype, reorthogonalise=z_dtype is None)
+            x, _, _ = gmres(matvec, precond, b, x0=x, rtol=rtol, maxiter=left, callback=mon,
+                            reorthogonalise=z_dtype is None, workspace=ws)
             res = float(np.linalg.norm(b - matvec(x))) / bnorm if np.all(np.isfinite(x)) else float("nan")
             if res <= rtol or mon.reason:
                 break
