@@ -156,3 +156,45 @@ def test_orientation_config_errors():
         parse_config({"box": {"orientation": "sideways"}})
     with pytest.raises(ConfigError, match="max_tilt_deg"):
         parse_config({"box": {"orientation": "flat", "max_tilt_deg": 120}})
+
+
+def test_per_class_release_orientation():
+    # A class may set its own orientation: plates flat within 10 deg of the box
+    # setting, rods at random.  Random orientations give a mean long-axis
+    # inclination of pi/2 - 1 rad = 32.7 deg (+- ~1 deg for 300 rods: the
+    # inclination's standard deviation is ~25 deg, / sqrt(300)); flat ones at most
+    # the tilt.  Without per-class settings the draw is the one of all classes
+    # together (bit-identical orientations, so old configs give old packings).
+    from voxperm.dem.config import ConfigError, parse_config
+    from voxperm.dem.pluviation import release_assembly
+    from voxperm.raster.grains import quat_to_matrix
+
+    def cfg(rod_extra):
+        rod = {"name": "rod", "fraction": 0.5, "shape": "ellipsoid", "size": 6e-6,
+               "elongation": 0.5, "flatness": 0.9, "n_pebbles": 4, **rod_extra}
+        plate = {"name": "plate", "fraction": 0.5, "shape": "ellipsoid", "size": 6e-6,
+                 "elongation": 0.9, "flatness": 0.2, "n_pebbles": 4}
+        return parse_config({"seed": 2, "n_particles": 600,
+                             "box": {"size": [200e-6, 200e-6], "orientation": "flat",
+                                     "max_tilt_deg": 10},
+                             "class": [rod, plate]})
+
+    def long_axis_incl(asm, k):
+        sel = asm.shape_class == k
+        a = quat_to_matrix(asm.quaternion[sel])[:, :, 0]
+        return np.degrees(np.arcsin(np.abs(a[:, 2])))
+
+    mixed = cfg({"orientation": "random"})
+    assert mixed.classes[0].orientation == "random" and mixed.classes[1].orientation is None
+    asm, _ = release_assembly(mixed)
+    assert long_axis_incl(asm, 0).mean() == pytest.approx(32.7, abs=3.0)
+    assert long_axis_incl(asm, 1).max() <= 10.0 + 1e-9
+    # a class that repeats the box setting changes nothing: one draw as before
+    same_a, _ = release_assembly(cfg({}))
+    same_b, _ = release_assembly(cfg({"orientation": "flat", "max_tilt_deg": 10}))
+    np.testing.assert_array_equal(same_a.quaternion, same_b.quaternion)
+    assert mixed.classes[0].to_dict()["orientation"] == "random"
+    with pytest.raises(ConfigError, match="orientation"):
+        cfg({"orientation": "sideways"})
+    with pytest.raises(ConfigError, match="max_tilt_deg"):
+        cfg({"max_tilt_deg": -1})

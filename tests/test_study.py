@@ -120,29 +120,58 @@ def test_bad_study_config(tmp_path, capsys):
     assert "gravity_ramp must be true or false" in capsys.readouterr().err
 
 
-@pytest.mark.slow
-def test_quick_shenhu_anisotropy_and_its_trend_with_stress(tmp_path):
-    """The reduced Shenhu-like case (issue 7's acceptance), ~2.5 min: slow, as the
-    quick homogeneous case above covers the same pipeline.
+SHENHU = ROOT / "examples" / "paper_shenhu.toml"
+SHENHU_BED = ROOT / "data" / "shenhu_quick_packing.h5"
 
-    Measured (benchmarks/results_2026-12-12/study_paper_shenhu_quick_v3.md):
-    AI 0.835 at 0 MPa; k_h 259.5 > 253.9 > 252.0 > 251.1 > 241.7 mD; k_v 216.8,
-    216.9, 214.8, 214.8, 211.1 mD; plate inclination 34.9 -> 31.9 deg.  k_v is
-    only required to fall overall and to rise by no more than 1 % from one stage
-    to the next: moving the imaged cube by +-0.4 um changes k_z by about +-1 %
-    on this bed, so smaller steps are not resolved (a strict decrease is not met
-    yet; see the README).
+
+def _check_shenhu_quick(summary):
+    """Issue 7's acceptance for the reduced Shenhu-like case, as far as it is met.
+
+    Measured (benchmarks/results_2026-12-13/study_paper_shenhu_quick_v4.md, 48 um cube):
+    AI 0.808 at 0 MPa; k_h 250.2 > 249.3 > 246.1 > 241.3 > 234.4 mD; k_v 202.2 >
+    199.2 > 197.2 > 192.8 > 186.8 mD; plate inclination 34.86 -> 31.86 deg.  Two
+    other realisations (seed 4; seed 3 with the rods released at random) gave AI 0.682
+    and 0.844, k_h and k_v falling at every stage, plates flatter by 2.3 and 3.1 deg.
+    The smallest step is 0.4 % (k_h, 0 -> 1 MPa) here; the cube's position moves k by
+    less than that now that it spans 48 of the 60 um period (it moved k_z by +-1 % at
+    24 um).  The rods' mean inclination is not asserted: 15.48 -> 16.38 deg here,
+    15.83 -> 15.52 and 16.31 -> 16.61 in the other realisations, i.e. changes under
+    1 deg either way; that acceptance item is not met (see the README).
     """
-    out = tmp_path / "quick_s"
-    rc = main(["study", str(ROOT / "examples" / "paper_shenhu.toml"), "--out", str(out),
-               "--quick", "--workers", "0", "--quiet"])
-    assert rc == 0
-    st = json.loads((out / "summary.json").read_text())["stages"]
+    st = summary["stages"]
+    assert [s["stress_mpa"] for s in st] == [0, 1, 3, 8, 16]
     kh = np.array([s["kh_mD"] for s in st])
     kv = np.array([s["kv_mD"] for s in st])
     assert st[0]["ai"] < 0.85
-    assert np.all(np.diff(kh) < 0)
-    assert kv[-1] < kv[0] and np.all(kv[1:] <= 1.01 * kv[:-1])
-    # plates lie flatter at 16 MPa; the rods do not yet (15.5 -> 16.4 deg), which
-    # fails the acceptance item for them and is not asserted here
+    assert np.all(np.diff(kh) < 0) and np.all(np.diff(kv) < 0)
     assert st[-1]["mean_inclination_deg"]["plate"] < st[0]["mean_inclination_deg"]["plate"]
+
+
+def test_quick_shenhu_from_the_stored_bed(tmp_path):
+    """The reduced Shenhu-like case from its pluviated bed (data/shenhu_quick_packing.h5,
+    made by data/make_shenhu_quick_packing.py): compaction 0-16 MPa in 5 stages, 48 um
+    cubes, 15 solves (~75 s).  The pluviation of the same config is the slow test below,
+    which also checks that it gives this bed."""
+    from dataclasses import replace
+
+    cfg = replace(load_study(SHENHU, quick=True), packing=str(SHENHU_BED))
+    summary = run_study(cfg, tmp_path / "quick_s", workers=0, progress=False)
+    _check_shenhu_quick(summary)
+    assert summary["failed_tasks"] == {}
+
+
+@pytest.mark.slow
+def test_quick_shenhu_anisotropy_and_its_trend_with_stress(tmp_path):
+    """The whole reduced Shenhu-like study, pluviation included (~3.5 min): slow, as the
+    test above runs the same study from the stored bed, and the quick homogeneous case
+    the pluviation step of the pipeline.  The bed must be the stored one (same seed,
+    same code: positions to 1e-9 of the box)."""
+    from voxperm.io.packing import read_packing
+
+    out = tmp_path / "quick_s"
+    rc = main(["study", str(SHENHU), "--out", str(out), "--quick", "--workers", "0", "--quiet"])
+    assert rc == 0
+    _check_shenhu_quick(json.loads((out / "summary.json").read_text()))
+    new, ref = read_packing(out / "packing.h5"), read_packing(SHENHU_BED)
+    box = float(np.max(ref.hi - ref.lo))
+    assert np.max(np.abs(new.assembly.position - ref.assembly.position)) < 1e-9 * box

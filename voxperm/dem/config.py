@@ -47,6 +47,7 @@ and in :data:`DEFAULT_TOML`.  Every key is optional::
     fraction = 1.0
     shape = "sphere"          # or "ellipsoid" (elongation, flatness, n_pebbles) or "template"
     size = 9e-6               # volume-equivalent diameter: a number or a distribution table
+    # orientation = "flat"    # per class: overrides [box] orientation and max_tilt_deg
 """
 from __future__ import annotations
 
@@ -168,7 +169,8 @@ _SECTIONS = {
     "stop": {"unbalanced_ratio", "kinetic_ratio", "check_interval", "max_time",
              "checkpoint_interval"},
 }
-_CLASS_KEYS = {"name", "fraction", "shape", "size", "elongation", "flatness", "n_pebbles", "template"}
+_CLASS_KEYS = {"name", "fraction", "shape", "size", "elongation", "flatness", "n_pebbles", "template",
+               "orientation", "max_tilt_deg"}
 
 
 def parse_config(data: dict, base_dir=None) -> PackConfig:
@@ -231,7 +233,9 @@ def parse_config(data: dict, base_dir=None) -> PackConfig:
                     shape=str(c.get("shape", "sphere")),
                     elongation=Distribution.parse(c.get("elongation", 1.0), f"class {name} elongation"),
                     flatness=Distribution.parse(c.get("flatness", 1.0), f"class {name} flatness"),
-                    n_pebbles=int(c.get("n_pebbles", 20)), template=c.get("template"))
+                    n_pebbles=int(c.get("n_pebbles", 20)), template=c.get("template"),
+                    orientation=None if "orientation" not in c else str(c["orientation"]),
+                    max_tilt_deg=None if "max_tilt_deg" not in c else float(c["max_tilt_deg"]))
             except ValueError as e:
                 raise ConfigError(str(e)) from None
             classes.append(gc)

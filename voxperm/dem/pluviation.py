@@ -5,7 +5,7 @@ Steps (see :func:`pluviate`):
 1. Grains are drawn from the configured classes (:mod:`voxperm.dem.sampling`)
    and placed without overlap (random sequential addition of their bounding
    spheres; random orientations, or lying nearly flat with ``orientation =
-   "flat"``) in a release zone starting ``release_height``
+   "flat"``, for all classes or per class) in a release zone starting ``release_height``
    above the floor, as tall as needed for the bounding spheres to fill
    ``release_fraction`` of it.
 2. They fall under gravity, buoyancy and drag, collide and rotate.
@@ -111,11 +111,14 @@ def release_assembly(cfg: PackConfig, rng=None):
     pos, top = _rsa(rb, [0.0, 0.0, z0], [lx, ly, z0 + height], cfg.periodic, rng)
     quat = np.tile([1.0, 0.0, 0.0, 0.0], (cfg.n_particles, 1))
     ns = np.array([not s.is_sphere for s in shapes])
-    if ns.any():
-        if cfg.orientation == "flat":
-            quat[ns] = flat_quaternions(int(ns.sum()), rng, cfg.max_tilt_deg)
-        else:
-            quat[ns] = random_quaternions(int(ns.sum()), rng)
+    modes = [(c.orientation or cfg.orientation,
+              cfg.max_tilt_deg if c.max_tilt_deg is None else c.max_tilt_deg) for c in cfg.classes]
+    groups = [ns] if len(set(modes)) == 1 else [ns & (cls_idx == k) for k in range(len(modes))]
+    for k, sel in enumerate(groups):   # one draw for all classes unless a class sets its own
+        if sel.any():
+            kind, tilt = modes[k]
+            quat[sel] = (flat_quaternions(int(sel.sum()), rng, tilt) if kind == "flat"
+                         else random_quaternions(int(sel.sum()), rng))
     # grains numbered along a space-filling curve: memory locality in the force loops
     order = spatial_order(pos, 2.0 * rb.max())
     asm = Assembly.from_shapes([shapes[i] for i in order], pos[order], quat[order],

@@ -111,6 +111,9 @@ class GrainClass:
     elongation, flatness : distributions of b/a and c/b (ellipsoids), in (0, 1].
     n_pebbles : pebbles per ellipsoid clump.
     template : pebble file (x, y, z, r) for ``shape = "template"``.
+    orientation, max_tilt_deg : release orientation of this class (``"random"``
+        or ``"flat"``, see :class:`voxperm.dem.config.PackConfig`); None: the
+        box's setting.
     """
 
     name: str
@@ -121,6 +124,8 @@ class GrainClass:
     flatness: Distribution = field(default_factory=lambda: Distribution("fixed", value=1.0))
     n_pebbles: int = 20
     template: str | None = None
+    orientation: str | None = None
+    max_tilt_deg: float | None = None
 
     def __post_init__(self):
         if self.shape not in ("sphere", "ellipsoid", "template"):
@@ -129,6 +134,11 @@ class GrainClass:
             raise ValueError(f"class {self.name!r}: shape 'template' needs a template file")
         if not self.fraction >= 0:
             raise ValueError(f"class {self.name!r}: fraction must be >= 0")
+        if self.orientation not in (None, "random", "flat"):
+            raise ValueError(f"class {self.name!r}: orientation must be 'random' or 'flat', "
+                             f"got {self.orientation!r}")
+        if self.max_tilt_deg is not None and not 0.0 <= self.max_tilt_deg <= 90.0:
+            raise ValueError(f"class {self.name!r}: max_tilt_deg must be within 0..90 degrees")
 
     def to_dict(self):
         d = dict(name=self.name, fraction=self.fraction, shape=self.shape,
@@ -137,6 +147,10 @@ class GrainClass:
             d.update(elongation=self.elongation.to_dict(), flatness=self.flatness.to_dict())
         if self.template:
             d["template"] = str(self.template)
+        if self.orientation is not None:
+            d["orientation"] = self.orientation
+        if self.max_tilt_deg is not None:
+            d["max_tilt_deg"] = self.max_tilt_deg
         return d
 
 
