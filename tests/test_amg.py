@@ -138,6 +138,23 @@ def test_gmres_with_a_float32_basis_matches_the_double_basis():
         gmres(lambda v: K @ v, V, b, workspace=Workspace(K.shape[0], 10, None, v_dtype=np.float32))
 
 
+def test_a_workspace_that_does_not_fit_is_refused():
+    from voxperm.stokes.krylov import Workspace, gmres
+    from voxperm.stokes.mac import assemble
+    from voxperm.stokes.solver import krylov_workspace, solve_system
+
+    K = _poisson(4).tocsr()
+    with pytest.raises(ValueError, match="workspace holds vectors of 10"):
+        gmres(lambda v: K @ v, lambda v: v, np.ones(64), workspace=Workspace(10, 5))
+    system = assemble(np.ones((4, 4, 6), bool), "walls", axis=2)
+    with pytest.raises(ValueError, match="does not fit this solve"):
+        solve_system(system, rtol=1e-6, workspace=krylov_workspace(system.dofs + 1, "single"))
+    with pytest.raises(ValueError, match="does not fit this solve"):   # double cycles, float32 basis
+        solve_system(system, rtol=1e-9, workspace=krylov_workspace(system.dofs, "single"))
+    x, info = solve_system(system, rtol=1e-6, workspace=krylov_workspace(system.dofs, "single"))
+    assert info.converged
+
+
 def _reference_hybrid_gs(A, b, x, nblocks, forward):
     """Block-hybrid Gauss-Seidel written out plainly: Gauss-Seidel inside each
     block of rows, the values from before the sweep for the other blocks."""

@@ -294,7 +294,7 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
         setup = time.perf_counter() - ts
         system.release_matrices()
         if ws is None or ws.n != system.dofs:
-            ws = None
+            ws = None   # free the old basis before the new one is allocated
             ws = krylov_workspace(system.dofs, pre.precision)
         x, info = solve_system(system, rtol=rtol, maxiter=maxiter, schur=schur,
                                preconditioner=pre, progress=progress, label=name, workspace=ws)

@@ -147,15 +147,15 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
     t0 = time.perf_counter()
     precision = (precision_for(rtol) if preconditioner is None
                  else getattr(preconditioner, "precision", "double"))
-    ws = workspace or krylov_workspace(system.dofs, precision, restart)
-    P = preconditioner or StokesPreconditioner(system, schur=schur, precision=precision)
-    info.setup_seconds = time.perf_counter() - t0
     # single-precision cycles: flexible GMRES with the preconditioned vectors in float32 and
     # one Gram-Schmidt pass (the tolerance is >= 1e-6; see voxperm.stokes.krylov)
     z_dtype = np.float32 if precision == "single" else None
+    ws = workspace or krylov_workspace(system.dofs, precision, restart)
     if (ws.Z is None) != (z_dtype is None) or ws.n != b.size:
         raise ValueError(f"the GMRES workspace ({ws.n} unknowns, stored vectors {ws.z_dtype}) does "
                          f"not fit this solve ({b.size}, {z_dtype}): make it with krylov_workspace")
+    P = preconditioner or StokesPreconditioner(system, schur=schur, precision=precision)
+    info.setup_seconds = time.perf_counter() - t0
     # the operator and the preconditioner write into work vectors of their own:
     # no allocation per iteration (see voxperm.stokes.krylov)
     n = b.size
