@@ -298,8 +298,8 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
             ws = krylov_workspace(system.dofs, pre.precision)
         x, info = solve_system(system, rtol=rtol, maxiter=maxiter, schur=schur,
                                preconditioner=pre, progress=progress, label=name, workspace=ws)
-        if key is None:   # walls: the next axis has other unknowns; periodic: reuse the mapped basis
-            ws = None
+        if key is None:   # walls: the next axis has other unknowns, so free the basis before its
+            ws = None     # set-up; periodic: the next direction reuses it, pages already mapped
         info.setup_seconds += setup
         us, p = system.split(x)
         n_a = shape[a]
