@@ -198,3 +198,70 @@ def test_per_class_release_orientation():
         cfg({"orientation": "sideways"})
     with pytest.raises(ConfigError, match="max_tilt_deg"):
         cfg({"max_tilt_deg": -1})
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_pebble_placement(periodic):
+    # placement = "pebbles": grains oriented first and placed by their pebbles.  No
+    # pebble may overlap a pebble of another grain (checked independently with a k-d
+    # tree, periodic images included), all stay inside the lateral walls and above
+    # the release height, and flat plates need a far lower zone than with their
+    # bounding spheres (a b/a = 0.9, c/b = 0.2 plate fills 0.18 of its bounding
+    # sphere, so the bounding-sphere zone is ~3-5x taller).  Same seed, same packing.
+    from scipy.spatial import cKDTree
+
+    from voxperm.dem.config import ConfigError, parse_config, with_later_defaults
+    from voxperm.dem.pluviation import release_assembly
+    from voxperm.raster.grains import quat_to_matrix
+
+    L = 80e-6
+    def cfg(**box):
+        plate = {"name": "plate", "fraction": 0.6, "shape": "ellipsoid",
+                 "size": {"distribution": "uniform", "min": 5e-6, "max": 8e-6},
+                 "elongation": 0.9, "flatness": 0.2, "n_pebbles": 8}
+        sph = {"name": "sphere", "fraction": 0.4, "shape": "sphere", "size": 7e-6}
+        return parse_config({"seed": 5, "n_particles": 400,
+                             "box": {"size": [L, L], "periodic": periodic, "orientation": "flat",
+                                     "max_tilt_deg": 15, "release_height": 10e-6, **box},
+                             "class": [plate, sph]})
+
+    peb = cfg(placement="pebbles", release_fraction=0.25)
+    asm, top = release_assembly(peb)
+    xyzr = asm.spheres_xyzr()
+    body = asm.pebble_body
+    if periodic:
+        pts = xyzr[:, :3].copy()
+        pts[:, :2] %= L
+        pts[:, 2] -= pts[:, 2].min()
+        tree = cKDTree(pts, boxsize=[L, L, 1e3])
+    else:
+        pts = xyzr[:, :3]
+        tree = cKDTree(pts)
+    pairs = tree.query_pairs(2 * xyzr[:, 3].max(), output_type="ndarray")
+    pairs = pairs[body[pairs[:, 0]] != body[pairs[:, 1]]]
+    d = pts[pairs[:, 0]] - pts[pairs[:, 1]]
+    if periodic:
+        d[:, :2] -= L * np.rint(d[:, :2] / L)
+    gap = np.linalg.norm(d, axis=1) - xyzr[pairs[:, 0], 3] - xyzr[pairs[:, 1], 3]
+    assert len(gap) > 100 and gap.min() >= 0.0
+    assert (xyzr[:, 2] - xyzr[:, 3]).min() >= 10e-6 - 1e-15
+    if not periodic:
+        assert (xyzr[:, :2] - xyzr[:, 3:]).min() >= -1e-15
+        assert (xyzr[:, :2] + xyzr[:, 3:]).max() <= L + 1e-15
+    assert (xyzr[:, 2] + xyzr[:, 3]).max() <= top + 1e-15
+    # the grains' own volume fills at most the asked fraction (the zone only grows)
+    assert asm.volume.sum() / (L * L * (top - 10e-6)) <= 0.25 + 1e-12
+    c = quat_to_matrix(asm.quaternion[asm.shape_class == 0])[:, :, 2]
+    assert np.degrees(np.arccos(np.abs(c[:, 2]))).max() <= 15 + 1e-9
+    _, top_b = release_assembly(cfg())
+    assert (top_b - 10e-6) > 2.5 * (top - 10e-6)
+    again, top2 = release_assembly(peb)
+    assert top2 == top
+    np.testing.assert_array_equal(again.position, asm.position)
+    np.testing.assert_array_equal(again.quaternion, asm.quaternion)
+    # a config dict written before the option existed matches the default
+    old = cfg().to_dict()
+    del old["box"]["placement"]
+    assert with_later_defaults(old) == with_later_defaults(cfg().to_dict())
+    with pytest.raises(ConfigError, match="placement"):
+        cfg(placement="lattice")

@@ -13,6 +13,8 @@ and in :data:`DEFAULT_TOML`.  Every key is optional::
     periodic = false          # periodic x, y instead of lateral walls
     release_height = 200e-6   # bottom of the release zone above the floor (m)
     release_fraction = 0.35   # solid fraction of the grains' bounding spheres there
+    placement = "bounding_spheres"  # or "pebbles": placed by their pebbles, and then
+                              # release_fraction is the grains' own solid fraction
     orientation = "random"    # or "flat": non-spherical grains released lying flat
     max_tilt_deg = 30.0       # "flat": short axis within this angle of the vertical
 
@@ -64,7 +66,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["PackConfig", "load_config", "parse_config", "DEFAULT_TOML", "ConfigError"]
+__all__ = ["PackConfig", "load_config", "parse_config", "DEFAULT_TOML", "ConfigError",
+           "with_later_defaults"]
 
 
 class ConfigError(ValueError):
@@ -86,6 +89,7 @@ class PackConfig:
     release_fraction: float = 0.35
     orientation: str = "random"
     max_tilt_deg: float = 30.0
+    placement: str = "bounding_spheres"
     material: Material = field(default_factory=lambda: Material(kn=0.03))
     fluid: Fluid | None = field(default_factory=Fluid)
     safety: float = 0.6
@@ -110,6 +114,9 @@ class PackConfig:
             raise ConfigError("box.release_height must be >= 0")
         if not 0.0 < self.release_fraction <= 0.35:
             raise ConfigError("box.release_fraction must be in (0, 0.35] (random placement jams above)")
+        if self.placement not in ("bounding_spheres", "pebbles"):
+            raise ConfigError(f"box.placement must be 'bounding_spheres' or 'pebbles', "
+                              f"got {self.placement!r}")
         if self.orientation not in ("random", "flat"):
             raise ConfigError(f"box.orientation must be 'random' or 'flat', got {self.orientation!r}")
         if not 0.0 <= self.max_tilt_deg <= 90.0:
@@ -147,7 +154,8 @@ class PackConfig:
             seed=self.seed, n_particles=self.n_particles,
             box=dict(size=list(self.box_size), periodic=self.periodic,
                      release_height=self.release_height, release_fraction=self.release_fraction,
-                     orientation=self.orientation, max_tilt_deg=self.max_tilt_deg),
+                     orientation=self.orientation, max_tilt_deg=self.max_tilt_deg,
+                     placement=self.placement),
             material=mat,
             fluid=(dict(enabled=True, density=self.fluid.density, viscosity=self.fluid.viscosity)
                    if self.fluid else dict(enabled=False)),
@@ -161,7 +169,7 @@ class PackConfig:
 
 _SECTIONS = {
     "box": {"size", "periodic", "release_height", "release_fraction", "orientation",
-            "max_tilt_deg"},
+            "max_tilt_deg", "placement"},
     "material": {"density", "kn", "youngs_modulus", "stiffness_ratio", "friction",
                  "rolling_friction", "restitution"},
     "fluid": {"enabled", "density", "viscosity"},
@@ -171,6 +179,26 @@ _SECTIONS = {
 }
 _CLASS_KEYS = {"name", "fraction", "shape", "size", "elongation", "flatness", "n_pebbles", "template",
                "orientation", "max_tilt_deg"}
+
+
+_LATER_KEYS = {"box": {"placement": "bounding_spheres"}}
+
+
+def with_later_defaults(d: dict) -> dict:
+    """A config dict (:meth:`PackConfig.to_dict`, as stored in files) with the
+    keys added after it was written set to their defaults, so a file written
+    before an option existed still matches a config that leaves it default."""
+    d = json_copy(d)
+    for sec, keys in _LATER_KEYS.items():
+        if isinstance(d.get(sec), dict):
+            for k, v in keys.items():
+                d[sec].setdefault(k, v)
+    return d
+
+
+def json_copy(d):
+    import json
+    return json.loads(json.dumps(d, default=float))
 
 
 def parse_config(data: dict, base_dir=None) -> PackConfig:
@@ -198,8 +226,9 @@ def parse_config(data: dict, base_dir=None) -> PackConfig:
     for k in ("release_height", "release_fraction", "max_tilt_deg"):
         if k in b:
             kw[k] = float(b[k])
-    if "orientation" in b:
-        kw["orientation"] = str(b["orientation"])
+    for k in ("orientation", "placement"):
+        if k in b:
+            kw[k] = str(b[k])
     m = data.get("material", {})
     if m:
         mk = {k: float(v) for k, v in m.items()}

@@ -4,10 +4,11 @@ Steps (see :func:`pluviate`):
 
 1. Grains are drawn from the configured classes (:mod:`voxperm.dem.sampling`)
    and placed without overlap (random sequential addition of their bounding
-   spheres; random orientations, or lying nearly flat with ``orientation =
-   "flat"``, for all classes or per class) in a release zone starting ``release_height``
-   above the floor, as tall as needed for the bounding spheres to fill
-   ``release_fraction`` of it.
+   spheres, or of their pebbles with ``placement = "pebbles"``; random
+   orientations, or lying nearly flat with ``orientation = "flat"``, for all
+   classes or per class) in a release zone starting ``release_height`` above
+   the floor, as tall as needed for the bounding spheres (or the grains
+   themselves) to fill ``release_fraction`` of it.
 2. They fall under gravity, buoyancy and drag, collide and rotate.
 3. Every ``check_interval`` steps the state is logged; the run stops when the
    unbalanced-force ratio (mean net force on a grain, drag excluded, over the
@@ -24,7 +25,7 @@ import numpy as np
 
 from .config import PackConfig
 from .measure import measure_bed, terminal_velocity
-from .particles import Assembly, flat_quaternions, random_quaternions, spatial_order
+from .particles import Assembly, flat_quaternions, quat_to_matrix, random_quaternions, spatial_order
 from .sampling import sample_grains
 from .simulation import Settings, Simulation, Walls
 
@@ -93,8 +94,54 @@ def _rsa(radii, lo, hi, periodic, rng, max_tries=2000):
     return pos, hi[2]
 
 
+def _orientations(cfg: PackConfig, cls_idx, shapes, rng):
+    """Release orientations: identity for spheres, one draw for all other
+    grains unless a class sets its own mode."""
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (len(shapes), 1))
+    ns = np.array([not s.is_sphere for s in shapes])
+    modes = [(c.orientation or cfg.orientation,
+              cfg.max_tilt_deg if c.max_tilt_deg is None else c.max_tilt_deg) for c in cfg.classes]
+    groups = [ns] if len(set(modes)) == 1 else [ns & (cls_idx == k) for k in range(len(modes))]
+    for k, sel in enumerate(groups):
+        if sel.any():
+            kind, tilt = modes[k]
+            quat[sel] = (flat_quaternions(int(sel.sum()), rng, tilt) if kind == "flat"
+                         else random_quaternions(int(sel.sum()), rng))
+    return quat
+
+
+def _place_pebbles(shapes, quat, lo, hi, periodic, rng):
+    """Random sequential addition of the oriented clumps, tested pebble by
+    pebble (:mod:`voxperm.dem._release`).  Returns centres and the zone top."""
+    from ._release import rsa_clumps
+
+    counts = np.array([s.n_pebbles for s in shapes], np.int64)
+    start = np.zeros(len(shapes) + 1, np.int64)
+    np.cumsum(counts, out=start[1:])
+    R = quat_to_matrix(quat)
+    woff = np.concatenate([s.offsets @ R[i].T for i, s in enumerate(shapes)])
+    prad = np.concatenate([s.radii for s in shapes])
+    body = np.repeat(np.arange(len(shapes)), counts)
+    ext = np.zeros((len(shapes), 3))
+    np.maximum.at(ext, body, np.abs(woff) + prad[:, None])
+    brad = np.array([s.bounding_radius for s in shapes])
+    order = np.argsort(-brad, kind="stable")
+    per = np.array([periodic, periodic, False])
+    seed = int(rng.integers(2 ** 31 - 1))
+    pos, top = rsa_clumps(order, brad, ext, start, woff, prad, np.asarray(lo, float),
+                          np.asarray(hi, float), per, seed)
+    return pos, float(top)
+
+
 def release_assembly(cfg: PackConfig, rng=None):
     """Grains of the configuration placed in the release zone.
+
+    ``placement = "bounding_spheres"`` (the default) places the grains by their
+    bounding spheres, which then fill ``release_fraction`` of the zone, and
+    orients them afterwards.  ``"pebbles"`` orients them first and places them
+    by their pebbles, so the grains' own volume fills ``release_fraction``: a
+    flat plate's bounding sphere is several times its volume, so the zone is
+    several times lower and the fall correspondingly shorter.
 
     Returns ``(assembly, zone_top)``.
     """
@@ -105,20 +152,18 @@ def release_assembly(cfg: PackConfig, rng=None):
     if not cfg.periodic and 2 * rb.max() > min(lx, ly):
         raise ValueError(f"the largest grain ({2 * rb.max():.3g} m across) does not fit the box "
                          f"({lx:.3g} x {ly:.3g} m)")
-    height = np.sum(4.0 / 3.0 * np.pi * rb ** 3) / (cfg.release_fraction * lx * ly)
-    height = max(height, 2.0 * rb.max())
     z0 = cfg.release_height
-    pos, top = _rsa(rb, [0.0, 0.0, z0], [lx, ly, z0 + height], cfg.periodic, rng)
-    quat = np.tile([1.0, 0.0, 0.0, 0.0], (cfg.n_particles, 1))
-    ns = np.array([not s.is_sphere for s in shapes])
-    modes = [(c.orientation or cfg.orientation,
-              cfg.max_tilt_deg if c.max_tilt_deg is None else c.max_tilt_deg) for c in cfg.classes]
-    groups = [ns] if len(set(modes)) == 1 else [ns & (cls_idx == k) for k in range(len(modes))]
-    for k, sel in enumerate(groups):   # one draw for all classes unless a class sets its own
-        if sel.any():
-            kind, tilt = modes[k]
-            quat[sel] = (flat_quaternions(int(sel.sum()), rng, tilt) if kind == "flat"
-                         else random_quaternions(int(sel.sum()), rng))
+    if cfg.placement == "pebbles":
+        vol = np.sum([s.volume for s in shapes])
+        height = max(vol / (cfg.release_fraction * lx * ly), 2.0 * rb.max())
+        quat = _orientations(cfg, cls_idx, shapes, rng)
+        pos, top = _place_pebbles(shapes, quat, [0.0, 0.0, z0], [lx, ly, z0 + height],
+                                  cfg.periodic, rng)
+    else:
+        height = np.sum(4.0 / 3.0 * np.pi * rb ** 3) / (cfg.release_fraction * lx * ly)
+        height = max(height, 2.0 * rb.max())
+        pos, top = _rsa(rb, [0.0, 0.0, z0], [lx, ly, z0 + height], cfg.periodic, rng)
+        quat = _orientations(cfg, cls_idx, shapes, rng)
     # grains numbered along a space-filling curve: memory locality in the force loops
     order = spatial_order(pos, 2.0 * rb.max())
     asm = Assembly.from_shapes([shapes[i] for i in order], pos[order], quat[order],

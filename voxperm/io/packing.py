@@ -352,7 +352,8 @@ def read_checkpoint(path, cfg):
         raise PackingError(f"{path}: not a checkpoint (no state group)")
     def dynamics(d):      # the stop criteria may change between runs; nothing else may
         return {k: v for k, v in d.items() if k != "stop"}
-    if dynamics(json.loads(json.dumps(cfg.to_dict()))) != dynamics(pk.config):
+    from ..dem.config import with_later_defaults
+    if dynamics(with_later_defaults(cfg.to_dict())) != dynamics(with_later_defaults(pk.config)):
         raise PackingError(f"{path}: checkpoint of a different configuration; "
                            "use the same config and flags, or delete the checkpoint")
     st = pk.state

@@ -67,7 +67,8 @@ class StudyConfig:
 
 
 _STUDY_KEYS = {f.name for f in fields(StudyConfig)} - {"pack", "source", "notes", "name"} | {"name"}
-_QUICK_PACK = {"n_particles", "seed", "box_size", "release_height", "periodic"}
+_QUICK_PACK = {"n_particles", "seed", "box_size", "release_height", "periodic", "placement",
+               "release_fraction"}
 
 
 def _stresses(v):
@@ -111,6 +112,10 @@ def load_study(path, quick: bool = False) -> StudyConfig:
             pack = replace(pack, release_height=float(q.pop("release_height")))
         if "periodic" in q:
             pack = replace(pack, periodic=bool(q.pop("periodic")))
+        if "placement" in q:
+            pack = replace(pack, placement=str(q.pop("placement")))
+        if "release_fraction" in q:
+            pack = replace(pack, release_fraction=float(q.pop("release_fraction")))
         study.update(q)
     kw = dict(name=str(study.pop("name", p.stem)), pack=pack, source=str(p))
     if "stresses_mpa" in study:

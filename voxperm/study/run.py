@@ -193,6 +193,7 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
     ``out_dir``; returns the summary (also DIR/summary.json)."""
     from ..dem.compaction import CompactionConfig, compact
     from ..dem.pluviation import pluviate
+    from ..dem.config import with_later_defaults
     from ..io.packing import read_packing, write_packing
     from .report import analyse, write_report
 
@@ -203,7 +204,11 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
     cfg_json = out / "study.json"
     if cfg_json.exists() and resume:
         old = json.loads(cfg_json.read_text())
-        if old.get("config") != json.loads(json.dumps(cfg.to_dict(), default=float)):
+        mine = json.loads(json.dumps(cfg.to_dict(), default=float))
+        theirs = old.get("config") or {}
+        if isinstance(theirs.get("pack"), dict):
+            theirs["pack"] = with_later_defaults(theirs["pack"])
+        if theirs != mine:
             raise ValueError(f"{out} holds a study made with another config: use another --out "
                              "or drop --resume to start over")
     elif cfg_json.exists() and not resume:
