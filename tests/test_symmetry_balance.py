@@ -70,3 +70,84 @@ def test_unknowns_only_for_flowing_fluid():
     faces_yz = 2 * 10 * 2 * 3       # two interior faces per row along y and along z
     assert s.n_u == [faces_x, faces_yz // 2, faces_yz // 2]
     assert s.dofs == n_vox + faces_x + faces_yz
+
+
+def _reference_viscous_block(fluid, bc, axis, d, h, wall):
+    """The viscous block of component ``d`` face by face, straight from the rules
+    in the docstring of voxperm.stokes.mac (an independent, slow reference)."""
+    periodic = bc == "periodic"
+    shape = fluid.shape
+    fshape = list(shape)
+    if not periodic:
+        fshape[d] += 1
+    V = float(np.prod(h))
+    c = [V / h[e] ** 2 for e in range(3)]
+
+    def voxel(idx):   # fluid state; reservoirs beyond the inlet/outlet count as fluid
+        idx = list(idx)
+        for e in range(3):
+            if periodic:
+                idx[e] %= shape[e]
+            elif not 0 <= idx[e] < shape[e]:
+                return e == axis
+        return bool(fluid[tuple(idx)])
+
+    def sides(f):     # the voxels below and above face f along d
+        lo = list(f)
+        lo[d] = f[d] - 1 if not periodic else (f[d] - 1) % shape[d]
+        return voxel(lo), voxel(f)
+
+    def inside(f):
+        return periodic or all(0 <= f[e] < fshape[e] for e in range(3))
+
+    def wrap(f):
+        return tuple(f[e] % fshape[e] for e in range(3)) if periodic else tuple(f)
+
+    faces = [f for f in np.ndindex(*fshape) if all(sides(f))]
+    num = {f: i for i, f in enumerate(faces)}
+    A = np.zeros((len(faces), len(faces)))
+    for f, i in num.items():
+        w = 0.5 if (not periodic and d == axis and f[d] in (0, fshape[d] - 1)) else 1.0
+        for e in range(3):
+            coef = c[d] if e == d else c[e] * w
+            for s in (-1, 1):
+                g = list(f)
+                g[e] += s
+                ok = inside(g)
+                g = wrap(g)
+                if ok and g in num:
+                    A[i, num[g]] -= coef
+                    A[i, i] += coef
+                elif e == d:
+                    if periodic or d != axis or ok:
+                        A[i, i] += c[d]        # a solid face one step away
+                elif not ok:
+                    A[i, i] += 2 * coef if e != axis else 0.0   # box wall: mirror ghost
+                elif wall == "mirror" or w < 1:
+                    A[i, i] += 2 * coef
+                else:
+                    A[i, i] += coef * sum(not v for v in sides(g))
+    return A
+
+
+@pytest.mark.parametrize("bc", ["walls", "periodic"])
+@pytest.mark.parametrize("wall", ["mirror", "corner"])
+def test_viscous_rows_follow_the_documented_stencil(bc, wall):
+    # The numba assembly (voxperm.stokes._kernels.viscous_rows) against a face-by-face
+    # reference written from the stencil's documentation, on random images with
+    # unequal spacing, along every axis; same sums, so to round-off (1e-13).
+    from voxperm.porespace import percolating_fluid_periodic
+    rng = np.random.default_rng(7)
+    h = (1.0, 0.5, 2.0)
+    for shape, phi in (((6, 5, 4), 0.75), ((1, 6, 5), 0.8), ((5, 4, 6), 1.0)):
+        im = rng.random(shape) < phi
+        for a in range(3):
+            fl = flowing_fluid(im, a) if bc == "walls" else percolating_fluid_periodic(im, a)
+            if not fl.any():
+                continue
+            kw = dict(axis=a) if bc == "walls" else dict(force=a)
+            s = assemble(fl, bc, spacing=h, wall=wall, **kw)
+            for d in range(3):
+                ref = _reference_viscous_block(fl, bc, a if bc == "walls" else None, d, h, wall)
+                assert s.A[d].shape == ref.shape
+                np.testing.assert_allclose(s.A[d].toarray(), ref, rtol=0, atol=1e-13)

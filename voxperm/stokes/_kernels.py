@@ -199,6 +199,59 @@ def saddle_matvec(a_ptr, a_idx, a_val, g_ptr, g_idx, g_val, t_ptr, t_idx, t_val,
 
 
 @nb.njit(parallel=True, cache=True)
+def viscous_rows(base, c0, c1, c2, fshape, stride, fidp, lop, hip, w, coef_axes, d, axis,
+                 periodic, mirror, cols, vals):
+    """Rows of the viscous block of velocity component ``d`` (the stencil of
+    :func:`voxperm.stokes.mac.assemble`, documented there), one face per row.
+
+    ``base`` is each face's flat index in the one-cell padded face arrays
+    (``fidp`` face numbers or -1, ``lop``/``hip`` fluid state of the voxels
+    beside each face), ``c0, c1, c2`` its coordinates, ``fshape`` the face
+    grid's shape, ``stride`` the padded strides, ``w`` the control-volume
+    weights, ``coef_axes`` the coefficients ``c_e``; ``axis`` the flow axis
+    (-1 when periodic).  Writes ``cols`` (column or -1) and ``vals`` (n, 7):
+    slot 0 the diagonal, then the neighbours at -1 and +1 along x, y, z.  The
+    diagonal is summed in that slot order, as the vectorised form did.
+    """
+    n = base.shape[0]
+    for i in nb.prange(n):
+        diag = 0.0
+        cols[i, 0] = i
+        slot = 1
+        for e in range(3):
+            coef = coef_axes[e] if e == d else coef_axes[e] * w[i]
+            ce0 = c0[i] if e == 0 else (c1[i] if e == 1 else c2[i])
+            for s in (-1, 1):
+                nbidx = base[i] + s * stride[e]
+                nb_ = fidp[nbidx]
+                if nb_ >= 0:
+                    cols[i, slot] = nb_
+                    vals[i, slot] = -coef
+                    diag += coef
+                else:
+                    cols[i, slot] = -1
+                    vals[i, slot] = 0.0
+                    ce = ce0 + s
+                    inside = periodic or (ce >= 0 and ce < fshape[e])
+                    if e == d:
+                        if periodic or d != axis or inside:
+                            diag += coef_axes[e]
+                    else:
+                        k = 0.0
+                        if not inside:
+                            if periodic or e != axis:
+                                k = 2.0           # lateral box wall: mirror ghost
+                        elif mirror or w[i] < 1.0:
+                            k = 2.0               # inlet/outlet half cells: all wall
+                        else:
+                            k = float((not lop[nbidx]) + (not hip[nbidx]))
+                        diag += k * coef
+                slot += 1
+        vals[i, 0] = diag
+    return cols, vals
+
+
+@nb.njit(parallel=True, cache=True)
 def compact_rows(cols, vals):
     """CSR arrays (int32 ``indptr``, ``indices``; ``data``) of per-row tables, column -1 = none."""
     n, w = cols.shape

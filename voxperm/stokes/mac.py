@@ -1,6 +1,10 @@
 """Assembly of the staggered (MAC) finite-difference Stokes system on a voxel image.
 
-This is the place to read or change the discretisation.
+This is the place to read or change the discretisation.  The rows of the
+viscous blocks are computed by the numba kernel
+:func:`voxperm.stokes._kernels.viscous_rows` (one loop over faces, the rules
+below in the same order); :func:`assemble` prepares its inputs and builds the
+gradient blocks and right-hand sides.
 
 Grid
 ----
@@ -259,44 +263,12 @@ def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
         pshape = tuple(n + 2 for n in fshape)
         stride = (pshape[1] * pshape[2], pshape[2], 1)
         base = ((coords[0] + 1) * pshape[1] + (coords[1] + 1)) * pshape[2] + (coords[2] + 1)
-        cols = np.full((nu, 7), -1, dtype=np.int64)
-        vals = np.zeros((nu, 7))
-        cols[:, 0] = np.arange(nu)
-        diag = np.zeros(nu)
-        slot = 1
-        for e in range(3):
-            coef = np.full(nu, c[e]) if e == d else c[e] * w
-            for s in (-1, 1):
-                nbidx = base + s * stride[e]
-                nb = fidp[nbidx]
-                has = nb >= 0
-                cols[has, slot] = nb[has]
-                vals[has, slot] = -coef[has]
-                slot += 1
-                diag[has] += coef[has]
-                missing = ~has
-                if periodic:
-                    inside = np.ones(nu, dtype=bool)
-                else:
-                    ce = coords[e] + s
-                    inside = (ce >= 0) & (ce < fshape[e])
-                if e == d:
-                    if not periodic and d == axis:
-                        missing &= inside  # beyond the inlet/outlet plane: zero viscous flux
-                    diag[missing] += c[e]
-                    continue
-                k = np.zeros(nu)
-                if periodic or e != axis:  # lateral box walls: mirror ghost
-                    k[missing & ~inside] = 2.0
-                m_in = missing & inside
-                if wall == "mirror":
-                    k[m_in] = 2.0
-                else:
-                    solids = (~lop[nbidx]).astype(np.int8) + (~hip[nbidx]).astype(np.int8)
-                    solids[w < 1] = 2  # inlet/outlet half cells: their whole side is wall
-                    k[m_in] = solids[m_in]
-                diag += k * coef
-        vals[:, 0] = diag
+        cols = np.empty((nu, 7), dtype=np.int64)
+        vals = np.empty((nu, 7))
+        kern.viscous_rows(base, coords[0], coords[1], coords[2], np.array(fshape, np.int64),
+                          np.array(stride, np.int64), fidp, lop, hip, w, np.asarray(c, float),
+                          d, -1 if axis is None else int(axis), periodic, wall == "mirror",
+                          cols, vals)
         A_list.append(_rows_to_csr(cols, vals, nu))
 
         # Gradient block (faces x pressures) and boundary pressure terms.
