@@ -110,6 +110,17 @@ def test_float32_basis_kernels_match_numpy_in_double():
     ref_w = w - ref_h @ V[:k].astype(np.float64)
     basis_subtract(V, k, h, w)
     assert np.allclose(w, ref_w, rtol=1e-12, atol=1e-12 * np.abs(ref_w).max())
+    # x += y @ Z (the update), and the parallel scaled copies that write the basis:
+    # the copies are the same operation as numpy's, so bit-identical
+    from voxperm.stokes._kernels import basis_combine, scaled_copy
+    x = rng.standard_normal(n)
+    y = rng.standard_normal(k)
+    ref_x = x + y @ V[:k].astype(np.float64)
+    basis_combine(V, k, y, x)
+    assert np.allclose(x, ref_x, rtol=1e-12, atol=1e-12 * np.abs(ref_x).max())
+    out = np.empty(n, np.float32)
+    np.testing.assert_array_equal(scaled_copy(w, 0.37, out, False), (w * 0.37).astype(np.float32))
+    np.testing.assert_array_equal(scaled_copy(w, 3.1, np.empty(n), True), w / 3.1)
 
 
 def test_gmres_with_a_float32_basis_matches_the_double_basis():

@@ -314,3 +314,31 @@ def basis_subtract(V, k, h, w):
             for i in range(lo, hi):
                 w[i] -= hj * V[j, i]
     return w
+
+
+@nb.njit(parallel=True, cache=True)
+def scaled_copy(w, s, out, divide):
+    """``out[:] = w / s`` (``divide``) or ``w * s``, cast to ``out``'s type, in parallel.
+
+    The GMRES basis is written by these: its pages are mapped as it grows, and
+    fresh pages mapped by two threads cost about half what one thread pays on
+    the reference VM (1.5-2.1 s against 3.7-4.0 s per GB, measured).
+    """
+    for i in nb.prange(w.shape[0]):
+        out[i] = w[i] / s if divide else w[i] * s
+    return out
+
+
+@nb.njit(parallel=True, cache=True)
+def basis_combine(Z, k, y, x):
+    """``x += y[:k] @ Z[:k]`` in double, one pass over ``x`` (the GMRES update)."""
+    n = x.shape[0]
+    nch = (n + _CHUNK - 1) // _CHUNK
+    for c in nb.prange(nch):
+        lo = c * _CHUNK
+        hi = min(n, lo + _CHUNK)
+        for j in range(k):
+            yj = y[j]
+            for i in range(lo, hi):
+                x[i] += yj * Z[j, i]
+    return x

@@ -35,12 +35,20 @@ in a pair of runs on recycled memory (a third less basis memory to map).
 End to end (four interleaved pairs of fresh processes, Berea x and z) peak
 memory fell from 5.25-5.42 GB to 4.55-4.66 GB; the totals, 53.6-74.5 s
 against 56.7-60.6 s, are within this machine's scatter.
+
+The basis is written by a parallel kernel (:func:`voxperm.stokes._kernels.scaled_copy`):
+its pages are mapped as it grows, and on the reference VM fresh pages mapped by two
+threads cost 1.5-2.1 s per GB against 3.7-4.0 s with one.  The update ``x += Z y`` is one
+pass (:func:`~voxperm.stokes._kernels.basis_combine`; 32 vectors of Berea 200³: 0.15 s
+against 0.32-0.37 s for a numpy loop).  End to end on Berea z both are within the
+machine's scatter (solve phase 37.5-40.5 s against 38.1-42.4 s, two pairs each after
+warm and after cold memory).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ._kernels import basis_dot, basis_subtract
+from ._kernels import basis_combine, basis_dot, basis_subtract, scaled_copy
 
 __all__ = ["Workspace", "gmres"]
 
@@ -152,7 +160,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
         rel = beta / bnorm
         if rel <= rtol:
             break
-        np.divide(r, beta, out=V[0])
+        scaled_copy(r, beta, V[0], True)   # the basis is written in parallel (page mapping)
         H = np.zeros((m + 1, m))
         cs, sn = np.zeros(m), np.zeros(m)
         g = np.zeros(m + 1)
@@ -162,7 +170,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
             if Z is None:
                 w = matvec(precond(V[k]))
             else:
-                Z[k] = precond(V[k])
+                scaled_copy(precond(V[k]), 1.0, Z[k], False)
                 w = matvec(Z[k])
             wn = np.linalg.norm(w)
             h = project(k + 1, w)
@@ -173,7 +181,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
             H[:k + 1, k] = h
             H[k + 1, k] = hn
             if hn > 0:
-                np.multiply(w, 1.0 / hn, out=V[k + 1])
+                scaled_copy(w, 1.0 / hn, V[k + 1], False)
             for i in range(k):  # apply previous Givens rotations
                 t = cs[i] * H[i, k] + sn[i] * H[i + 1, k]
                 H[i + 1, k] = -sn[i] * H[i, k] + cs[i] * H[i + 1, k]
@@ -195,8 +203,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
         if Z is None:
             x += precond(y @ V[:kk])  # fixed preconditioner: one extra application per cycle
         else:
-            for i in range(kk):
-                x += np.multiply(Z[i], y[i], out=tmp)
+            basis_combine(Z, kk, y, x)
         if rel <= rtol:
             break
     return x, it, rel
