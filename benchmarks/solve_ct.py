@@ -4,7 +4,7 @@ Prints dofs, iterations, set-up and solve seconds, peak memory and k for each
 axis; each axis runs in a fresh process so that peak memory is per solve.
 Target on the 2-core reference machine: <= 60 s per axis.
 
-    .venv/bin/python benchmarks/solve_ct.py [--size N] [--schur lsc]
+    .venv/bin/python benchmarks/solve_ct.py [--size N] [--schur lsc] [--axes zyx]
 """
 import argparse
 import json
@@ -34,6 +34,8 @@ def main():
     ap.add_argument("--size", type=int, default=200, help="edge of the sub-cube (default: all 200)")
     ap.add_argument("--schur", default="lsc")
     ap.add_argument("--json", help="also write the rows as JSON")
+    ap.add_argument("--axes", default="xyz", help="axes in the order run (default xyz); the first "
+                    "process maps fresh memory, the later ones reuse what the one before freed")
     args = ap.parse_args()
     if not BEREA.exists():
         print(f"Berea sample not found at {BEREA}; nothing to measure")
@@ -42,7 +44,7 @@ def main():
     print(f"Berea {args.size}^3, voxel 5.345 um, walls BC, schur={args.schur}")
     print(f"{'axis':4} {'dofs':>9} {'iters':>5} {'setup s':>8} {'total s':>8} {'residual':>8} "
           f"{'peak MB':>8} {'k (mD)':>9}")
-    for axis in "xyz":
+    for axis in args.axes:
         out = subprocess.run([sys.executable, "-c", CHILD, str(args.size), axis, args.schur, str(BEREA)],
                              capture_output=True, text=True, check=True).stdout
         r = json.loads(out.strip().splitlines()[-1])
