@@ -301,19 +301,10 @@ def basis_dot(V, k, w, h):
     return h
 
 
-@nb.njit(parallel=True, cache=True)
 def basis_subtract(V, k, h, w):
-    """``w -= h[:k] @ V[:k]`` in double for a float32 basis ``V``."""
-    n = w.shape[0]
-    nch = (n + _CHUNK - 1) // _CHUNK
-    for c in nb.prange(nch):
-        lo = c * _CHUNK
-        hi = min(n, lo + _CHUNK)
-        for j in range(k):
-            hj = h[j]
-            for i in range(lo, hi):
-                w[i] -= hj * V[j, i]
-    return w
+    """``w -= h[:k] @ V[:k]`` in double for a float32 basis ``V`` (the same
+    arithmetic as adding ``-h``: negation is exact)."""
+    return basis_combine(V, k, -np.asarray(h[:k], np.float64), w)
 
 
 @nb.njit(parallel=True, cache=True)
