@@ -53,6 +53,7 @@ and in :data:`DEFAULT_TOML`.  Every key is optional::
 """
 from __future__ import annotations
 
+import json
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -188,17 +189,12 @@ def with_later_defaults(d: dict) -> dict:
     """A config dict (:meth:`PackConfig.to_dict`, as stored in files) with the
     keys added after it was written set to their defaults, so a file written
     before an option existed still matches a config that leaves it default."""
-    d = json_copy(d)
+    d = json.loads(json.dumps(d, default=float))   # a deep copy, as stored
     for sec, keys in _LATER_KEYS.items():
         if isinstance(d.get(sec), dict):
             for k, v in keys.items():
                 d[sec].setdefault(k, v)
     return d
-
-
-def json_copy(d):
-    import json
-    return json.loads(json.dumps(d, default=float))
 
 
 def parse_config(data: dict, base_dir=None) -> PackConfig:
