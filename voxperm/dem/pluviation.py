@@ -110,9 +110,10 @@ def _orientations(cfg: PackConfig, cls_idx, shapes, rng):
     return quat
 
 
-def _place_pebbles(shapes, quat, lo, hi, periodic, rng):
-    """Random sequential addition of the oriented clumps, tested pebble by
-    pebble (:mod:`voxperm.dem._release`).  Returns centres and the zone top."""
+def _place_pebbles(shapes, brad, quat, lo, hi, periodic, rng):
+    """Random sequential addition of the oriented clumps (bounding radii
+    ``brad``), tested pebble by pebble (:mod:`voxperm.dem._release`).  Returns
+    centres and the zone top."""
     from ._release import rsa_clumps
 
     counts = np.array([s.n_pebbles for s in shapes], np.int64)
@@ -124,7 +125,6 @@ def _place_pebbles(shapes, quat, lo, hi, periodic, rng):
     body = np.repeat(np.arange(len(shapes)), counts)
     ext = np.zeros((len(shapes), 3))
     np.maximum.at(ext, body, np.abs(woff) + prad[:, None])
-    brad = np.array([s.bounding_radius for s in shapes])
     order = np.argsort(-brad, kind="stable")
     per = np.array([periodic, periodic, False])
     seed = int(rng.integers(2 ** 31 - 1))
@@ -157,7 +157,7 @@ def release_assembly(cfg: PackConfig, rng=None):
         vol = np.sum([s.volume for s in shapes])
         height = max(vol / (cfg.release_fraction * lx * ly), 2.0 * rb.max())
         quat = _orientations(cfg, cls_idx, shapes, rng)
-        pos, top = _place_pebbles(shapes, quat, [0.0, 0.0, z0], [lx, ly, z0 + height],
+        pos, top = _place_pebbles(shapes, rb, quat, [0.0, 0.0, z0], [lx, ly, z0 + height],
                                   cfg.periodic, rng)
     else:
         height = np.sum(4.0 / 3.0 * np.pi * rb ** 3) / (cfg.release_fraction * lx * ly)

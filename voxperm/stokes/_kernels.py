@@ -242,7 +242,8 @@ def viscous_rows(base, c0, c1, c2, fshape, stride, fidp, lop, hip, w, coef_axes,
                             if periodic or e != axis:
                                 k = 2.0           # lateral box wall: mirror ghost
                         elif mirror or w[i] < 1.0:
-                            k = 2.0               # inlet/outlet half cells: all wall
+                            k = 2.0               # mirror ghost; inlet/outlet half cells always
+                                                  # (their whole side is wall)
                         else:
                             k = float((not lop[nbidx]) + (not hip[nbidx]))
                         diag += k * coef
