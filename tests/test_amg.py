@@ -123,6 +123,88 @@ def test_float32_basis_kernels_match_numpy_in_double():
     np.testing.assert_array_equal(scaled_copy(w, 3.1, np.empty(n), True), w / 3.1)
 
 
+def test_norm_kernel_matches_numpy_and_does_not_depend_on_threads():
+    # the Krylov loop's norm (no BLAS call, see _kernels.norm2): the squares are
+    # summed by chunks of 8192 in a fixed order, so the result is the same for
+    # any thread count; it differs from BLAS only in the order of the sums
+    # (1e-14 relative for 10^5 terms of one sign)
+    import numba
+    from voxperm.stokes._kernels import norm2
+
+    x = np.random.default_rng(3).standard_normal(100_003)
+    assert abs(norm2(x) - np.linalg.norm(x)) <= 1e-14 * np.linalg.norm(x)
+    assert norm2(np.zeros(5)) == 0.0 and norm2(np.array([3.0, 4.0])) == 5.0
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = norm2(x)
+    finally:
+        numba.set_num_threads(before)
+    assert one == norm2(x)
+
+
+def test_coarsest_level_is_solved_by_its_pseudo_inverse():
+    # the coarsest level (at most max_coarse rows) is solved with the dense
+    # pseudo-inverse of its matrix, as pyamg's default 'pinv' coarse solver does;
+    # a matrix small enough to be its own coarsest level makes the cycle that solve
+    A = _poisson(5)
+    b = np.random.default_rng(5).standard_normal(A.shape[0])
+    V = VCycle(A, max_coarse=500)
+    assert len(V.levels) == 1
+    x = V(b)
+    assert np.linalg.norm(A @ x - b) <= 1e-12 * np.linalg.norm(b)
+    # a singular level (the periodic pressure Laplacian: constants in its null
+    # space) gets the minimum-norm solution of a consistent system, no failure
+    n = 30
+    L = sp.diags([-np.ones(n - 1), 2 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1]).tolil()
+    L[0, n - 1] = L[n - 1, 0] = -1
+    L = L.tocsr()
+    r = L @ np.random.default_rng(6).standard_normal(n)
+    y = VCycle(L, max_coarse=500)(r)
+    assert np.linalg.norm(L @ y - r) <= 1e-10 * np.linalg.norm(r) and abs(y.sum()) < 1e-9
+    # an empty matrix: no correction
+    assert not VCycle(sp.csr_matrix((4, 4)), max_coarse=500)(np.ones(4)).any()
+
+
+def test_mapping_the_basis_pages_in_advance_changes_nothing():
+    # Workspace.map_pages writes zeros into the basis before a solve (in the
+    # background during the preconditioner's set-up); GMRES writes every entry
+    # before reading it, so the solve is bit-identical, and the mapping thread is
+    # stopped and joined when the with block ends
+    import threading
+    from voxperm.stokes.krylov import Workspace, gmres
+
+    K = _poisson(10) + sp.diags(np.linspace(0, 2, 10**3))
+    b = np.random.default_rng(8).standard_normal(K.shape[0])
+    V = VCycle(K.tocsr(), max_coarse=50, dtype=np.float32)
+    fresh = Workspace(K.shape[0], 30, np.float32, v_dtype=np.float32)
+    fresh.V[:] = np.nan   # garbage that a read before a write would carry into x
+    fresh.Z[:] = np.nan
+    mapped = Workspace(K.shape[0], 30, np.float32, v_dtype=np.float32)
+    alive = threading.active_count()
+    with mapped.mapping_pages():
+        pass
+    assert threading.active_count() == alive
+    # one zero byte per 4096 (the smallest page) from the start of every vector,
+    # and at each piece's start when the pieces are not a multiple of that
+    for piece, step in ((1 << 25, 4096), (1000, 1000)):
+        mapped.V[:] = 1.0
+        mapped.Z[:] = 1.0
+        mapped.map_pages(piece=piece)
+        for row in (*mapped.V, *mapped.Z):
+            assert not row.view(np.uint8)[::step].any()
+    x1, it1, rel1 = gmres(lambda v: K @ v, V, b, rtol=1e-6, workspace=fresh)
+    x2, it2, rel2 = gmres(lambda v: K @ v, V, b, rtol=1e-6, workspace=mapped)
+    assert it1 == it2 and rel1 == rel2 and rel1 <= 1e-6
+    np.testing.assert_array_equal(x1, x2)
+    stop = threading.Event()
+    stop.set()
+    untouched = Workspace(1 << 16, 3, np.float32, v_dtype=np.float32)
+    untouched.V[:] = 1
+    untouched.map_pages(stop)   # a stop set before it starts: nothing is written
+    assert untouched.V.all()
+
+
 def test_gmres_with_a_float32_basis_matches_the_double_basis():
     # With single-precision cycles the orthonormal basis V may be float32 too:
     # K Z = V H then holds to single round-off (each stored unit vector is

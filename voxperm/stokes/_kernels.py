@@ -334,3 +334,48 @@ def basis_combine(Z, k, y, x):
             for i in range(lo, hi):
                 x[i] += yj * Z[j, i]
     return x
+
+
+@nb.njit(parallel=True, cache=True)
+def norm2(x):
+    """Euclidean norm of a vector, summed in double by chunks (deterministic).
+
+    Used in the Krylov loop instead of ``np.linalg.norm``, whose BLAS call
+    wakes OpenBLAS's threads; they then spin for a while and take cores from
+    the numba kernels that follow (seen with ``perf`` on Berea 200³).
+    """
+    n = x.shape[0]
+    nch = (n + _CHUNK - 1) // _CHUNK
+    part = np.zeros(nch)
+    for c in nb.prange(nch):
+        s = 0.0
+        for i in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            s += x[i] * x[i]
+        part[c] = s
+    s = 0.0
+    for c in range(nch):
+        s += part[c]
+    return np.sqrt(s)
+
+
+@nb.njit(cache=True)
+def dense_matvec(M, b, out):
+    """``out = M @ b`` for the small dense inverse of an AMG coarsest level (one thread)."""
+    for i in range(M.shape[0]):
+        s = 0.0
+        for j in range(M.shape[1]):
+            s += M[i, j] * b[j]
+        out[i] = s
+    return out
+
+
+@nb.njit(nogil=True, cache=True)
+def touch_pages(buf, start, stop, step):
+    """Write a zero every ``step`` bytes of ``buf[start:stop]`` (a flat uint8 view).
+
+    Maps the pages of an allocated, never written buffer without holding the
+    GIL, so a thread can do it while another one holds the GIL (pyamg's
+    set-up); the caller writes every entry before reading it.
+    """
+    for i in range(start, stop, step):
+        buf[i] = 0

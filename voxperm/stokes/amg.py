@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+import scipy.linalg
 
 from . import _kernels as kern
 
@@ -91,8 +92,14 @@ class VCycle:
                 self.levels.append(_Level(lev.A, lev.P, R, self.dtype, self.nblocks))
             else:
                 self.levels.append(_Level(lev.A, dtype=self.dtype, nblocks=self.nblocks))
-        self._coarse_A = ml.levels[-1].A
-        self._coarse = ml.coarse_solver
+        # the coarsest level: its dense pseudo-inverse (pyamg's default 'pinv'
+        # solver), applied by a numba loop rather than BLAS, whose threads
+        # would then spin and take cores from the cycle's kernels
+        Ac = ml.levels[-1].A
+        self._coarse_inv = (scipy.linalg.pinv(Ac.toarray().astype(np.float64)) if Ac.nnz
+                            else np.zeros(Ac.shape))
+        self._coarse_b = np.empty(Ac.shape[0])
+        self._coarse_x = np.empty(Ac.shape[0])
         self._acc = None   # sum and residual of the fine level when cycles > 1 (made on demand)
 
     def __call__(self, b, cycles=None, out=None):
@@ -126,8 +133,9 @@ class VCycle:
         """One V(1,1) cycle on level ``k``; the result lives in that level's buffer ``x``."""
         lev = self.levels[k]
         if k == len(self.levels) - 1:
-            xc = self._coarse(self._coarse_A, b.astype(np.float64))
-            lev.x[:] = np.ravel(xc)
+            np.copyto(self._coarse_b, b)
+            np.copyto(lev.x, kern.dense_matvec(self._coarse_inv, self._coarse_b, self._coarse_x),
+                      casting="same_kind")
             return lev.x
         x = lev.x   # the forward sweep from zero writes every entry: no need to clear it
         # forward sweep from zero, and the residual, in one pass

@@ -46,9 +46,15 @@ warm and after cold memory).
 """
 from __future__ import annotations
 
+import threading
+from contextlib import contextmanager
+
 import numpy as np
 
-from ._kernels import basis_combine, basis_dot, basis_subtract, scaled_copy
+from ._kernels import basis_combine, basis_dot, basis_subtract, norm2, scaled_copy, touch_pages
+
+PAGE_BYTES = 4096
+"""Stride of :meth:`Workspace.map_pages` (the smallest page size; huge pages need no more)."""
 
 __all__ = ["Workspace", "gmres"]
 
@@ -84,6 +90,43 @@ class Workspace:
         self.V = np.empty((self.restart + 1, self.n), dtype=v_dtype)
         self.Z = None if z_dtype is None else np.empty((self.restart, self.n), dtype=z_dtype)
         self.tmp = np.empty(self.n)
+
+    def map_pages(self, stop: threading.Event | None = None, piece: int = 1 << 25):
+        """Map the basis's memory pages, in the order GMRES fills them (``V[0], Z[0], V[1]``...).
+
+        Writes a zero into every page (the values are overwritten before they
+        are read), ``piece`` bytes at a time without the GIL, and returns as
+        soon as ``stop`` is set.  Must not run while GMRES uses the basis.
+        """
+        rows = [A for A in (self.V, self.Z) if A is not None]
+        for k in range(self.restart + 1):
+            for A in rows:
+                if k >= A.shape[0]:
+                    continue
+                flat = A[k].view(np.uint8)
+                for lo in range(0, flat.size, piece):
+                    if stop is not None and stop.is_set():
+                        return
+                    touch_pages(flat, lo, min(flat.size, lo + piece), PAGE_BYTES)
+
+    @contextmanager
+    def mapping_pages(self):
+        """Map the basis's pages in a background thread while the ``with`` block runs.
+
+        For the preconditioner's set-up: pyamg's C++ core holds the GIL, so
+        one of the two cores of the reference VM is often idle, and mapping
+        fresh memory there costs about 2-4 s per GB (``README.md``, where the
+        time goes).  The thread stops, and is joined, when the block ends;
+        what it did not map GMRES maps as it goes.
+        """
+        stop = threading.Event()
+        worker = threading.Thread(target=self.map_pages, args=(stop,), daemon=True)
+        worker.start()
+        try:
+            yield self
+        finally:
+            stop.set()
+            worker.join()
 
 
 def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, callback=None,
@@ -130,7 +173,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
         Relative residual estimated by the Arnoldi recurrence.
     """
     n = b.shape[0]
-    bnorm = np.linalg.norm(b)
+    bnorm = norm2(b)
     x = np.zeros(n) if x0 is None else x0.copy()
     if bnorm == 0:
         return x, 0, 0.0
@@ -156,7 +199,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
     stop = False
     while it < maxiter and not stop:
         r = b - matvec(x)
-        beta = np.linalg.norm(r)
+        beta = norm2(r)
         rel = beta / bnorm
         if rel <= rtol:
             break
@@ -172,12 +215,12 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
             else:
                 scaled_copy(precond(V[k]), 1.0, Z[k], False)
                 w = matvec(Z[k])
-            wn = np.linalg.norm(w)
+            wn = norm2(w)
             h = project(k + 1, w)
-            hn = np.linalg.norm(w)
+            hn = norm2(w)
             if reorthogonalise and hn < 0.7 * wn:  # cancellation: a second pass
                 h += project(k + 1, w)
-                hn = np.linalg.norm(w)
+                hn = norm2(w)
             H[:k + 1, k] = h
             H[k + 1, k] = hn
             if hn > 0:

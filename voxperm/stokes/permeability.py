@@ -285,17 +285,19 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
             system = assemble(conn, "periodic", force=a, spacing=spacing, wall=wall)
         key = conn.tobytes() if bc == "periodic" else None
         ts = time.perf_counter()
+        precision = precision_for(rtol)
+        if ws is None or ws.n != system.dofs:
+            ws = None   # free the old basis before the new one is allocated
+            ws = krylov_workspace(system.dofs, precision)
         pre = cache.get(key) if key is not None else None
         if pre is None:
-            pre = StokesPreconditioner(system, schur=schur, precision=precision_for(rtol))
+            with ws.mapping_pages():   # the basis's pages are mapped while pyamg holds the GIL
+                pre = StokesPreconditioner(system, schur=schur, precision=precision)
             if key is not None and len(axes) > 1:
                 # the matrix is the same for every forcing direction on the same cluster
                 cache = {key: pre}
         setup = time.perf_counter() - ts
         system.release_matrices()
-        if ws is None or ws.n != system.dofs:
-            ws = None   # free the old basis before the new one is allocated
-            ws = krylov_workspace(system.dofs, pre.precision)
         x, info = solve_system(system, rtol=rtol, maxiter=maxiter, schur=schur,
                                preconditioner=pre, progress=progress, label=name, workspace=ws)
         if key is None:   # walls: the next axis has other unknowns, so free the basis before its

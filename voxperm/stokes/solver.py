@@ -154,7 +154,10 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
     if (ws.Z is None) != (z_dtype is None) or ws.n != b.size:
         raise ValueError(f"the GMRES workspace ({ws.n} unknowns, stored vectors {ws.z_dtype}) does "
                          f"not fit this solve ({b.size}, {z_dtype}): make it with krylov_workspace")
-    P = preconditioner or StokesPreconditioner(system, schur=schur, precision=precision)
+    P = preconditioner
+    if P is None:
+        with ws.mapping_pages():   # the basis's pages are mapped while pyamg holds the GIL
+            P = StokesPreconditioner(system, schur=schur, precision=precision)
     info.setup_seconds = time.perf_counter() - t0
     # the operator and the preconditioner write into work vectors of their own:
     # no allocation per iteration (see voxperm.stokes.krylov)
