@@ -4,12 +4,20 @@ Prints dofs, iterations, set-up and solve seconds, peak memory and k for each
 axis; each axis runs in a fresh process so that peak memory is per solve.
 Target on the 2-core reference machine: <= 60 s per axis.
 
-    .venv/bin/python benchmarks/solve_ct.py [--size N] [--schur lsc] [--axes zyx]
+    .venv/bin/python benchmarks/solve_ct.py [--size N] [--schur lsc] [--axes zyx] [--pause 30]
+
+On the reference VM, memory a process frees is handed back to the hypervisor
+within seconds, and mapping it again costs about 3-5 s per GB instead of
+0.3-0.5 (measured: 2 GB of fresh pages, 0.46 s of kernel time right after
+another process freed them, 6.5 s five seconds later).  An axis run right
+after another one therefore finds "warm" memory; ``--pause`` waits before
+every axis so that each runs on cold memory, the slow case.
 """
 import argparse
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 BEREA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ct" / "berea_200.npz"
@@ -36,15 +44,19 @@ def main():
     ap.add_argument("--json", help="also write the rows as JSON")
     ap.add_argument("--axes", default="xyz", help="axes in the order run (default xyz); the first "
                     "process maps fresh memory, the later ones reuse what the one before freed")
+    ap.add_argument("--pause", type=float, default=0.0, help="seconds to wait before each axis "
+                    "(30: every axis maps cold memory, the slow case; default 0)")
     args = ap.parse_args()
     if not BEREA.exists():
         print(f"Berea sample not found at {BEREA}; nothing to measure")
         return 0
     rows = []
-    print(f"Berea {args.size}^3, voxel 5.345 um, walls BC, schur={args.schur}")
+    print(f"Berea {args.size}^3, voxel 5.345 um, walls BC, schur={args.schur}, "
+          f"pause {args.pause:g} s before each axis")
     print(f"{'axis':4} {'dofs':>9} {'iters':>5} {'setup s':>8} {'total s':>8} {'residual':>8} "
           f"{'peak MB':>8} {'k (mD)':>9}")
     for axis in args.axes:
+        time.sleep(args.pause)
         out = subprocess.run([sys.executable, "-c", CHILD, str(args.size), axis, args.schur, str(BEREA)],
                              capture_output=True, text=True, check=True).stdout
         r = json.loads(out.strip().splitlines()[-1])

@@ -41,3 +41,42 @@ def test_stage_plot(tmp_path):
             for s in (0.0, 1.0, 2.0)]
     out = plot_stages(recs, tmp_path / "stages.png")
     assert out.stat().st_size > 1000
+
+
+def test_mean_inclination_over_all_non_spherical_grains():
+    # Issue 7's acceptance speaks of "non-spherical grains" as one group: the mean
+    # of each grain's own measure (plate inclination for flat classes, long-axis
+    # inclination for the others), spheres left out.  Known orientations: two plates
+    # at 0 and 30 deg, three rods at 10, 20 and 60 deg, one sphere.
+    from voxperm.dem import Assembly, Material, Settings, Simulation, ellipsoid_clump, sphere
+    from voxperm.dem.fabric import fabric_summary
+    from voxperm.study.report import _non_spherical_mean
+
+    plate = ellipsoid_clump(4e-6, 3.5e-6, 1e-6, 12)    # c/b < 2/3: flat
+    rod = ellipsoid_clump(4e-6, 1.2e-6, 1e-6, 8)       # b/a < 2/3, c/b > 2/3: elongated
+
+    def tilt(deg):   # rotation about y: the long axis a (body x) rises by deg
+        th = np.radians(deg)
+        return [np.cos(-th / 2), 0, np.sin(-th / 2), 0]
+
+    shapes = [plate, plate, rod, rod, rod, sphere(2e-6)]
+    angles = [0, 30, 10, 20, 60, 0]
+    pos = [[2e-5 * i, 0, 0] for i in range(6)]
+    asm = Assembly.from_shapes(shapes, pos, [tilt(a) for a in angles], material=Material(kn=1),
+                               shape_class=[0, 0, 1, 1, 1, 2],
+                               class_names=["plate", "rod", "sphere"])
+    sim = Simulation(asm, settings=Settings(gravity=(0, 0, 0)))
+    fab = fabric_summary(sim)
+    assert fab["mean_inclination_deg"]["plate"] == pytest.approx(15.0, abs=1e-9)
+    assert fab["mean_inclination_deg"]["rod"] == pytest.approx(30.0, abs=1e-9)
+    assert "sphere" not in fab["mean_inclination_deg"]
+    # (0 + 30 + 10 + 20 + 60) / 5, not the mean of the class means (22.5)
+    assert fab["mean_inclination_non_spherical_deg"] == pytest.approx(24.0, abs=1e-9)
+    # a compaction record written before the field existed: the same number from the
+    # per-class means weighted by their non-spherical grain counts
+    old = dict(mean_inclination_deg=fab["mean_inclination_deg"], fabric=fab)
+    assert _non_spherical_mean(old) == pytest.approx(24.0, abs=1e-9)
+    assert _non_spherical_mean({"mean_inclination_deg": {}, "fabric": {"classes": {}}}) is None
+    spheres_only = Simulation(Assembly.spheres([[0, 0, 0], [1e-5, 0, 0]], 2e-6, Material(kn=1)),
+                              settings=Settings(gravity=(0, 0, 0)))
+    assert fabric_summary(spheres_only)["mean_inclination_non_spherical_deg"] is None

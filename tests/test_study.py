@@ -38,8 +38,10 @@ def test_quick_homogeneous_isotropic_and_near_kozeny_carman(quick_h):
     kc = kozeny_carman(st["porosity"], d) / MD
     for a in "xyz":
         assert 1 / 1.5 < st["k_mD"][a] / kc < 1.5, (a, st["k_mD"][a], kc)
-    for key in ("stress_mpa", "porosity", "k_mD", "kh_mD", "kv_mD", "ai", "mean_inclination_deg"):
+    for key in ("stress_mpa", "porosity", "k_mD", "kh_mD", "kv_mD", "ai", "mean_inclination_deg",
+                "mean_inclination_non_spherical_deg"):
         assert key in st
+    assert st["mean_inclination_non_spherical_deg"] is None   # spheres only
     assert "fit" in s
     report = (quick_h / "report.md").read_text()
     assert "| 0 |" in report and "Wall time per phase" in report
@@ -134,9 +136,11 @@ def _check_shenhu_quick(summary):
     and 0.844, k_h and k_v falling at every stage, plates flatter by 2.3 and 3.1 deg.
     The smallest step is 0.4 % (k_h, 0 -> 1 MPa) here; the cube's position moves k by
     less than that now that it spans 48 of the 60 um period (it moved k_z by +-1 % at
-    24 um).  The rods' mean inclination is not asserted: 15.48 -> 16.38 deg here,
-    15.83 -> 15.52 and 16.31 -> 16.61 in the other realisations, i.e. changes under
-    1 deg either way; that acceptance item is not met (see the README).
+    24 um).  The acceptance asks for the mean inclination of the non-spherical grains
+    to fall: the mean over all of them (plates and rods, each grain once) is asserted.
+    Per class, the rods' mean is not: 15.48 -> 16.38 deg here, 15.83 -> 15.52 and
+    16.31 -> 16.61 in the other realisations, i.e. changes under 1 deg either way (see
+    the README); the plates' is.
     """
     st = summary["stages"]
     assert [s["stress_mpa"] for s in st] == [0, 1, 3, 8, 16]
@@ -145,6 +149,8 @@ def _check_shenhu_quick(summary):
     assert st[0]["ai"] < 0.85
     assert np.all(np.diff(kh) < 0) and np.all(np.diff(kv) < 0)
     assert st[-1]["mean_inclination_deg"]["plate"] < st[0]["mean_inclination_deg"]["plate"]
+    inc = [s["mean_inclination_non_spherical_deg"] for s in st]
+    assert inc[-1] < inc[0], inc
 
 
 def test_quick_shenhu_from_the_stored_bed(tmp_path):

@@ -249,7 +249,8 @@ def stage_record(sim, target_mpa, steps, seconds):
         porosity_profile={"z_m": zc.tolist(), "porosity": prof.tolist()},
         wall_z_m=float(sim.walls.point[w, 2]), unbalanced_ratio=float(sim.unbalanced_force_ratio()),
         coordination_number=fab["coordination_number"],
-        mean_inclination_deg=fab["mean_inclination_deg"], fabric=fab,
+        mean_inclination_deg=fab["mean_inclination_deg"],
+        mean_inclination_non_spherical_deg=fab["mean_inclination_non_spherical_deg"], fabric=fab,
         mean_overlap_ratio=float(ovr.mean()), max_overlap_ratio=float(ovr.max()),
         kn_mean=float(sim.kn.mean()), steps=int(steps), seconds=float(seconds),
         simulated_time_s=float(sim.t), dt_s=float(sim.dt))

@@ -106,12 +106,16 @@ def fabric_summary(sim, bins=np.arange(0.0, 91.0, 5.0)) -> dict:
     ``mean_inclination_deg`` of a class is the one the paper plots: the plate
     inclination for flat classes (most grains c/b < 2/3), the long-axis
     inclination for the others; absent for spheres.
+    ``mean_inclination_non_spherical_deg`` is the mean of the same measure over
+    every non-spherical grain of every class (each grain counts once, so it is
+    the class means weighted by their grain counts); None without such grains.
     """
     asm = sim.assembly
     li, pi_ = inclinations(asm)
     sa = asm.semi_axes
     flat = sa[:, 2] / sa[:, 1] < ELONGATED
     out = {"classes": {}, "mean_inclination_deg": {}}
+    measure = np.full(li.shape[0], np.nan)   # per grain: its class's inclination measure
     a_axes, c_axes = _axes(asm.quaternion)
     for k, name in enumerate(asm.class_names):
         sel = (asm.shape_class == k)
@@ -130,7 +134,10 @@ def fabric_summary(sim, bins=np.arange(0.0, 91.0, 5.0)) -> dict:
             rec["measure"] = "plate" if is_flat else "long_axis"
             out["mean_inclination_deg"][name] = rec["mean_plate_inclination_deg"] if is_flat \
                 else rec["mean_long_axis_inclination_deg"]
+            measure[ns] = pi_[ns] if is_flat else li[ns]
         out["classes"][name] = rec
+    known = np.isfinite(measure)
+    out["mean_inclination_non_spherical_deg"] = float(measure[known].mean()) if known.any() else None
     out["histogram_bins_deg"] = list(map(float, bins))
     out["contact_fabric"] = contact_fabric(sim).tolist()
     out["coordination_number"] = float(sim.coordination_number())

@@ -38,6 +38,23 @@ def _read(p):
     return json.loads(p.read_text()) if p.exists() else None
 
 
+def _non_spherical_mean(rec):
+    """Mean inclination over all non-spherical grains of a compaction record.
+
+    Records written before the field existed carry the per-class means and
+    histograms in ``fabric``: the means weighted by the number of non-spherical
+    grains of each class (the histogram's sum) are the same number.
+    """
+    if "mean_inclination_non_spherical_deg" in rec:
+        return rec["mean_inclination_non_spherical_deg"]
+    classes = rec.get("fabric", {}).get("classes", {})
+    pairs = [(sum(c["long_axis_histogram"]), rec["mean_inclination_deg"][n])
+             for n, c in classes.items()
+             if n in rec.get("mean_inclination_deg", {}) and "long_axis_histogram" in c]
+    total = sum(w for w, _ in pairs)
+    return sum(w * v for w, v in pairs) / total if total else None
+
+
 def analyse(cfg, out, records) -> dict:
     """Assemble the per-stage table and the 1/AI fit from the study folder."""
     out = Path(out)
@@ -58,6 +75,7 @@ def analyse(cfg, out, records) -> dict:
                    porosity=img.get("porosity_image"), porosity_geometric=img.get("porosity_geometric"),
                    porosity_sample=rec.get("porosity"), k_mD=k, solve_seconds=sec,
                    mean_inclination_deg=rec.get("mean_inclination_deg", {}),
+                   mean_inclination_non_spherical_deg=_non_spherical_mean(rec),
                    coordination_number=rec.get("coordination_number"))
         if pnm:
             row["pnm_k_mD"] = pnm
@@ -135,6 +153,11 @@ def _figures(cfg, out, summary):
         for n in names:
             ax.plot([s["stress_mpa"] for s in incl], [s["mean_inclination_deg"].get(n, np.nan) for s in incl],
                     "o-", label=n)
+        if len(names) > 1:
+            ax.plot([s["stress_mpa"] for s in incl],
+                    [np.nan if s.get("mean_inclination_non_spherical_deg") is None
+                     else s["mean_inclination_non_spherical_deg"] for s in incl],
+                    "k--", label="all non-spherical")
         ax.set_xlabel("stress (MPa)")
         ax.set_ylabel("mean inclination (deg)")
         ax.legend()
@@ -176,8 +199,8 @@ def write_report(cfg, out, summary):
     if cfg.notes:
         L += [f"Note: {v}" for v in cfg.notes.values()] + [""]
     L += ["| stress MPa | porosity (cube) | k_x mD | k_y mD | k_z mD | k_h mD | k_v mD | AI | 1/AI | "
-          + " | ".join(f"incl {n}" for n in names) + (" |" if names else ""),
-          "|" + "---|" * (9 + len(names))]
+          + " | ".join(f"incl {n}" for n in names) + (" | incl all non-spherical |" if names else ""),
+          "|" + "---|" * (9 + len(names) + bool(names))]
     for s in summary["stages"]:
         k = s.get("k_mD", {})
         f = lambda v, fmt=".4g": "" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, fmt)
@@ -185,7 +208,7 @@ def write_report(cfg, out, summary):
                  f"{f(k.get('z'))} | {f(s.get('kh_mD'))} | {f(s.get('kv_mD'))} | {f(s.get('ai'), '.3f')} | "
                  f"{f(s.get('inv_ai'), '.3f')} | "
                  + " | ".join(f(s.get('mean_inclination_deg', {}).get(n), '.2f') for n in names)
-                 + (" |" if names else ""))
+                 + (f" | {f(s.get('mean_inclination_non_spherical_deg'), '.2f')} |" if names else ""))
     L.append("")
     if summary.get("fit"):
         fit = summary["fit"]
