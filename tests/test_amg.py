@@ -197,6 +197,15 @@ def test_mapping_the_basis_pages_in_advance_changes_nothing():
     x2, it2, rel2 = gmres(lambda v: K @ v, V, b, rtol=1e-6, workspace=mapped)
     assert it1 == it2 and rel1 == rel2 and rel1 <= 1e-6
     np.testing.assert_array_equal(x1, x2)
+    # only the first steps when asked (the set-up maps MAP_AHEAD_BYTES of them)
+    mapped.V[:] = 1.0
+    mapped.Z[:] = 1.0
+    mapped.map_pages(steps=2)
+    assert not mapped.V[:2].view(np.uint8)[:, ::4096].any() and mapped.V[2:].all()
+    assert not mapped.Z[:2].view(np.uint8)[:, ::4096].any() and mapped.Z[2:].all()
+    # the byte budget of the set-up's mapping, in steps: V and Z of 1000 float32 each
+    assert mapped.steps_within(8000 * 3 + 7999) == 3 and mapped.steps_within(0) == 0
+    assert Workspace(1000, 5).steps_within(8000) == 1   # a double V and no Z
     stop = threading.Event()
     stop.set()
     untouched = Workspace(1 << 16, 3, np.float32, v_dtype=np.float32)

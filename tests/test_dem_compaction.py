@@ -80,3 +80,20 @@ def test_mean_inclination_over_all_non_spherical_grains():
     spheres_only = Simulation(Assembly.spheres([[0, 0, 0], [1e-5, 0, 0]], 2e-6, Material(kn=1)),
                               settings=Settings(gravity=(0, 0, 0)))
     assert fabric_summary(spheres_only)["mean_inclination_non_spherical_deg"] is None
+
+
+def test_stage_table_shows_the_non_spherical_mean():
+    import io
+
+    from voxperm.cli import _stage_table
+
+    base = dict(wall_stress_mpa=0.0, love_weber_zz_mpa=0.0, porosity=0.5, coordination_number=4.0,
+                steps=10, seconds=1.0, mean_inclination_deg={"plate": 34.0, "rod": 16.0})
+    recs = [dict(base, stress_mpa=0.0, mean_inclination_non_spherical_deg=28.5),
+            dict(base, stress_mpa=1.0)]   # a record from before the field: left blank
+    out = io.StringIO()
+    _stage_table(recs, out)
+    head, first, second = out.getvalue().splitlines()
+    assert "incl plate" in head and "incl all" in head
+    assert first.split()[-3] == "28.50"
+    assert second.split()[-3] == "16.00"   # the rod column, then steps and seconds

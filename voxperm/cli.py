@@ -254,13 +254,17 @@ def _stage_table(records, out):
             if k not in names:
                 names.append(k)
     head = (f"{'target MPa':>10} {'wall MPa':>9} {'LW zz MPa':>9} {'porosity':>8} {'d phi':>7} "
-            f"{'Z':>5} " + " ".join(f"{'incl ' + n[:8]:>13}" for n in names) + f" {'steps':>7} {'s':>6}")
+            f"{'Z':>5} " + " ".join(f"{'incl ' + n[:8]:>13}" for n in names)
+            + (f" {'incl all':>13}" if names else "") + f" {'steps':>7} {'s':>6}")
     print(head, file=out)
     prev = None
     for r in records:
         dphi = "" if prev is None else f"{r['porosity'] - prev:+.4f}"
         prev = r["porosity"]
         inc = " ".join(f"{r['mean_inclination_deg'].get(n, float('nan')):13.2f}" for n in names)
+        if names:   # every non-spherical grain once (records from before it: blank)
+            agg = r.get("mean_inclination_non_spherical_deg")
+            inc += f" {agg:13.2f}" if agg is not None else f" {'':>13}"
         print(f"{r['stress_mpa']:10.3g} {r['wall_stress_mpa']:9.4f} {r['love_weber_zz_mpa']:9.4f} "
               f"{r['porosity']:8.4f} {dphi:>7} {r['coordination_number']:5.2f} {inc} "
               f"{r['steps']:7d} {r['seconds']:6.1f}", file=out)

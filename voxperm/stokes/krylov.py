@@ -56,6 +56,17 @@ from ._kernels import basis_combine, basis_dot, basis_subtract, norm2, scaled_co
 PAGE_BYTES = 4096
 """Stride of :meth:`Workspace.map_pages` (the smallest page size; huge pages need no more)."""
 
+MAP_AHEAD_BYTES = 2 * 1024**3
+"""Basis memory that :meth:`Workspace.mapping_pages` maps ahead, at most (2 GB).
+
+On the reference VM the whole basis (1.9 GB) mapped during the set-up saved 0.1
+and 6.8 s in two pairs of cold Berea 200³ x solves (56.5 / 57.1 s against 63.3 /
+57.2 s; with only 24 Krylov steps mapped ahead, x took 60.5 s).  On a solve that
+converges early, what is mapped and never used is peak memory: 1.3 GB more for a
+192³ sphere pack that takes 23 of its 40 steps.  2 GB, half the basis budget
+``KRYLOV_MEMORY_BYTES``, covers Berea's basis and bounds that waste; GMRES maps
+the rest as it reaches it."""
+
 __all__ = ["Workspace", "gmres"]
 
 
@@ -91,15 +102,23 @@ class Workspace:
         self.Z = None if z_dtype is None else np.empty((self.restart, self.n), dtype=z_dtype)
         self.tmp = np.empty(self.n)
 
-    def map_pages(self, stop: threading.Event | None = None, piece: int = 1 << 25):
+    def steps_within(self, max_bytes: int) -> int:
+        """How many Krylov steps' vectors (``V[k]``, and ``Z[k]`` if any) fit in ``max_bytes``."""
+        per_step = sum(A.itemsize * self.n for A in (self.V, self.Z) if A is not None)
+        return int(max_bytes // max(per_step, 1))
+
+    def map_pages(self, stop: threading.Event | None = None, piece: int = 1 << 25,
+                  steps: int | None = None):
         """Map the basis's memory pages, in the order GMRES fills them (``V[0], Z[0], V[1]``...).
 
         Writes a zero into every page (the values are overwritten before they
         are read), ``piece`` bytes at a time without the GIL, and returns as
-        soon as ``stop`` is set.  Must not run while GMRES uses the basis.
+        soon as ``stop`` is set.  ``steps``: the first that many Krylov steps'
+        vectors (default: the whole basis).  Must not run while GMRES uses the basis.
         """
         rows = [A for A in (self.V, self.Z) if A is not None]
-        for k in range(self.restart + 1):
+        last = self.restart + 1 if steps is None else min(self.restart + 1, int(steps))
+        for k in range(last):
             for A in rows:
                 if k >= A.shape[0]:
                     continue
@@ -110,17 +129,19 @@ class Workspace:
                     touch_pages(flat, lo, min(flat.size, lo + piece), PAGE_BYTES)
 
     @contextmanager
-    def mapping_pages(self):
-        """Map the basis's pages in a background thread while the ``with`` block runs.
+    def mapping_pages(self, max_bytes: int = MAP_AHEAD_BYTES):
+        """Map the pages of the first Krylov steps, ``max_bytes`` at most, in a
+        background thread while the ``with`` block runs.
 
         For the preconditioner's set-up: pyamg's C++ core holds the GIL, so
         one of the two cores of the reference VM is often idle, and mapping
-        fresh memory there costs about 2-4 s per GB (``README.md``, where the
+        fresh memory there costs about 3-5 s per GB (``README.md``, where the
         time goes).  The thread stops, and is joined, when the block ends;
         what it did not map GMRES maps as it goes.
         """
         stop = threading.Event()
-        worker = threading.Thread(target=self.map_pages, args=(stop,), daemon=True)
+        worker = threading.Thread(target=self.map_pages, args=(stop,),
+                                  kwargs={"steps": self.steps_within(max_bytes)}, daemon=True)
         worker.start()
         try:
             yield self
