@@ -59,6 +59,17 @@ def test_resume_computes_nothing_again(quick_h, capsys):
     assert (quick_h / "solves" / "stage_000_x.json").stat().st_mtime == mtime
     after = json.loads((quick_h / "summary.json").read_text())
     assert after["stages"] == before["stages"]
+    # notes change no result: a folder made with other notes is still resumed
+    study_json = quick_h / "study.json"
+    saved = study_json.read_text()
+    edited = json.loads(saved)
+    edited["config"]["notes"] = {"old": "a note the config no longer has"}
+    study_json.write_text(json.dumps(edited))
+    try:
+        assert main(["study", str(HOMOGENEOUS), "--out", str(quick_h), "--quick", "--workers",
+                     "0", "--quiet", "--resume"]) == 0
+    finally:
+        study_json.write_text(saved)
     # a study folder is not overwritten by accident
     assert main(["study", str(HOMOGENEOUS), "--out", str(quick_h), "--quick", "--quiet"]) == 2
 
@@ -120,6 +131,9 @@ def test_bad_study_config(tmp_path, capsys):
     bad.write_text('[study]\ngravity_ramp = "no"\n')
     assert main(["study", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "gravity_ramp must be true or false" in capsys.readouterr().err
+    bad.write_text('[study.notes]\nshapes = 3\n')
+    assert main(["study", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "[study.notes] must be a table of strings" in capsys.readouterr().err
 
 
 SHENHU = ROOT / "examples" / "paper_shenhu.toml"
@@ -164,6 +178,12 @@ def test_quick_shenhu_from_the_stored_bed(tmp_path):
     summary = run_study(cfg, tmp_path / "quick_s", workers=0, progress=False)
     _check_shenhu_quick(summary)
     assert summary["failed_tasks"] == {}
+    # the report says that the shape statistics are chosen, and lists them
+    report = (tmp_path / "quick_s" / "report.md").read_text()
+    assert "Note: The paper does not list its grain-shape statistics" in report
+    assert "| plate | 0.45 | ellipsoid | lognormal(median=8e-06, sigma=0.2, min=6e-06, max=1.2e-05) | " \
+           "uniform(min=0.8, max=0.95) | uniform(min=0.15, max=0.25) | 16 |" in report
+    assert "| spherical | 0.35 | sphere |" in report
 
 
 @pytest.mark.slow

@@ -66,7 +66,7 @@ class StudyConfig:
         return d
 
 
-_STUDY_KEYS = {f.name for f in fields(StudyConfig)} - {"pack", "source", "notes", "name"} | {"name"}
+_STUDY_KEYS = {f.name for f in fields(StudyConfig)} - {"pack", "source"}
 _QUICK_PACK = {"n_particles", "seed", "box_size", "release_height", "periodic", "placement",
                "release_fraction"}
 
@@ -127,6 +127,10 @@ def load_study(path, quick: bool = False) -> StudyConfig:
     if "packing" in study:
         pk = Path(study.pop("packing"))
         kw["packing"] = str(pk if pk.is_absolute() else (p.parent / pk))
+    notes = study.get("notes", {})
+    if not (isinstance(notes, dict) and all(isinstance(v, str) for v in notes.values())):
+        raise ConfigError(f"{p}: [study.notes] must be a table of strings (name = \"text\"), "
+                          f"got {notes!r}")
     for k in ("pnm", "gravity_ramp"):
         if k in study and not isinstance(study[k], bool):
             raise ConfigError(f"{p}: [study] {k} must be true or false, got {study[k]!r}")

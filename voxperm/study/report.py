@@ -187,6 +187,29 @@ def _figures(cfg, out, summary):
     return figs
 
 
+def _distribution(d):
+    """``lognormal(median=8e-06, sigma=0.2, min=6e-06, max=1.2e-05)`` from a Distribution's dict."""
+    d = dict(d)
+    kind = d.pop("distribution", "?")
+    keys = [k for k in d if k not in ("min", "max")] + [k for k in ("min", "max") if k in d]
+    return f"{kind}(" + ", ".join(f"{k}={d[k]:g}" if isinstance(d[k], (int, float)) else f"{k}={d[k]}"
+                                  for k in keys) + ")"
+
+
+def _grain_classes(cfg):
+    """The report's table of the grain classes the packing was made of (the shape statistics)."""
+    L = ["Grain classes (sizes: volume-equivalent diameters in m; b/a elongation, c/b flatness):", "",
+         "| class | number fraction | shape | size | b/a | c/b | pebbles |", "|---|---|---|---|---|---|---|"]
+    for c in cfg.pack.classes:
+        d = c.to_dict()
+        ell = d["shape"] == "ellipsoid"
+        L.append(f"| {d['name']} | {d['fraction']:g} | {d['shape']} | {_distribution(d['size'])} | "
+                 f"{_distribution(d['elongation']) if ell else ''} | "
+                 f"{_distribution(d['flatness']) if ell else ''} | "
+                 f"{d['n_pebbles'] if d['shape'] != 'sphere' else 1} |")
+    return L + [""]
+
+
 def write_report(cfg, out, summary):
     """DIR/report.md with the stage table, the fit, the figures and notes."""
     out = Path(out)
@@ -198,6 +221,7 @@ def write_report(cfg, out, summary):
          f"with ≥ {cfg.margin * 1e6:.3g} µm margin; FD (MAC Stokes, walls BC, rtol {cfg.rtol:g}).", ""]
     if cfg.notes:
         L += [f"Note: {v}" for v in cfg.notes.values()] + [""]
+    L += _grain_classes(cfg)
     L += ["| stress MPa | porosity (cube) | k_x mD | k_y mD | k_z mD | k_h mD | k_v mD | AI | 1/AI | "
           + " | ".join(f"incl {n}" for n in names) + (" | incl all non-spherical |" if names else ""),
           "|" + "---|" * (9 + len(names) + bool(names))]

@@ -208,6 +208,8 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
         theirs = old.get("config") or {}
         if isinstance(theirs.get("pack"), dict):
             theirs["pack"] = with_later_defaults(theirs["pack"])
+        theirs.pop("notes", None)   # notes go to the report only: they change no result
+        mine.pop("notes", None)
         if theirs != mine:
             raise ValueError(f"{out} holds a study made with another config: use another --out "
                              "or drop --resume to start over")
