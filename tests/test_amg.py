@@ -324,3 +324,27 @@ def test_split_gauss_seidel_kernels_match_the_plain_sweep(nblocks):
 
     np.testing.assert_allclose(kern.split_residual(*parts, x0, b, np.empty(n)), b - A @ x0,
                                rtol=1e-12, atol=1e-12)
+
+
+def test_coarse_pseudo_inverse_does_not_depend_on_blas_threads():
+    # LAPACK's SVD gives other bits with another OpenBLAS thread count (4.7e-16
+    # relative measured), and a Dask worker runs one BLAS thread where a serial run
+    # uses all cores: _pinv always computes on one thread and restores the limit
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from voxperm.stokes.amg import _pinv
+
+    rng = np.random.default_rng(9)
+    A = rng.standard_normal((300, 300))
+    A = A @ A.T + 300 * np.eye(300)
+    with threadpool_limits(limits=2, user_api="blas"):
+        two = _pinv(A)
+        assert all(i["num_threads"] == min(2, i["num_threads"]) for i in threadpool_info()
+                   if i["user_api"] == "blas")
+        before = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+        _pinv(A)
+        assert [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"] == before
+    with threadpool_limits(limits=1, user_api="blas"):
+        one = _pinv(A)
+    np.testing.assert_array_equal(one, two)
+    assert np.allclose(one @ A, np.eye(300), atol=1e-12)

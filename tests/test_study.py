@@ -38,6 +38,16 @@ def test_quick_homogeneous_isotropic_and_near_kozeny_carman(quick_h):
     kc = kozeny_carman(st["porosity"], d) / MD
     for a in "xyz":
         assert 1 / 1.5 < st["k_mD"][a] / kc < 1.5, (a, st["k_mD"][a], kc)
+    # Fig. 7's sphere packs at several compaction states (stages 0, 4, 16 MPa): the
+    # load packs the spheres closer, so porosity and k/d^2 fall (measured 0.440 -> 0.408
+    # -> 0.406, k/d^2 1.80e-3 -> 1.24e-3 -> 1.21e-3), and each state stays within the
+    # factor 1.5 of Kozeny-Carman
+    states = s["stages"]
+    assert [x["stress_mpa"] for x in states] == [0, 4, 16]
+    assert np.all(np.diff([x["porosity"] for x in states]) < 0)
+    assert np.all(np.diff([x["k_over_d2"] for x in states]) < 0)
+    for x in states:
+        assert 1 / 1.5 < x["k_over_d2"] / kozeny_carman(x["porosity"], 1.0) < 1.5, x
     for key in ("stress_mpa", "porosity", "k_mD", "kh_mD", "kv_mD", "ai", "mean_inclination_deg",
                 "mean_inclination_non_spherical_deg"):
         assert key in st
@@ -55,7 +65,7 @@ def test_resume_computes_nothing_again(quick_h, capsys):
     rc = main(["study", str(HOMOGENEOUS), "--out", str(quick_h), "--quick", "--workers", "0",
                "--quiet", "--resume"])
     assert rc == 0
-    assert "tasks: 4 (4 already done)" in capsys.readouterr().out
+    assert "tasks: 12 (12 already done)" in capsys.readouterr().out
     assert (quick_h / "solves" / "stage_000_x.json").stat().st_mtime == mtime
     after = json.loads((quick_h / "summary.json").read_text())
     assert after["stages"] == before["stages"]
@@ -85,8 +95,10 @@ def test_dask_gives_the_serial_table(quick_h, tmp_path):
     cfg = load_study(HOMOGENEOUS, quick=True)
     s = run_study(cfg, out, resume=True, workers=2, progress=False, log=lambda *a: None)
     ref = json.loads((quick_h / "summary.json").read_text())
-    for a in "xyz":
-        assert s["stages"][0]["k_mD"][a] == pytest.approx(ref["stages"][0]["k_mD"][a], rel=1e-10)
+    assert len(s["stages"]) == len(ref["stages"]) == 3
+    for mine, theirs in zip(s["stages"], ref["stages"]):
+        for a in "xyz":
+            assert mine["k_mD"][a] == pytest.approx(theirs["k_mD"][a], rel=1e-10)
 
 
 def _die_once(marker, value):
