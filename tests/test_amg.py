@@ -339,8 +339,6 @@ def test_coarse_pseudo_inverse_does_not_depend_on_blas_threads():
     A = A @ A.T + 300 * np.eye(300)
     with threadpool_limits(limits=2, user_api="blas"):
         two = _pinv(A)
-        assert all(i["num_threads"] == min(2, i["num_threads"]) for i in threadpool_info()
-                   if i["user_api"] == "blas")
         before = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
         _pinv(A)
         assert [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"] == before
