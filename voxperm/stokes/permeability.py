@@ -28,8 +28,8 @@ from .. import MILLIDARCY_M2
 from ..io.images import ImageError, check_pore, parse_voxel_size
 from ..porespace import AXES, axis_index, flowing_fluid, percolating_fluid_periodic
 from .mac import _shift, assemble
-from .precond import StokesPreconditioner, precision_for
-from .solver import krylov_workspace, solve_system
+from .precond import precision_for
+from .solver import build_preconditioner, krylov_workspace, solve_system
 
 __all__ = ["AxisResult", "PermeabilityResult", "permeability", "P_ATM"]
 
@@ -291,8 +291,7 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
             ws = krylov_workspace(system.dofs, precision)
         pre = cache.get(key) if key is not None else None
         if pre is None:
-            with ws.mapping_pages():   # the basis's pages are mapped while pyamg holds the GIL
-                pre = StokesPreconditioner(system, schur=schur, precision=precision)
+            pre = build_preconditioner(system, schur, precision, ws)
             if key is not None and len(axes) > 1:
                 # the matrix is the same for every forcing direction on the same cluster
                 cache = {key: pre}

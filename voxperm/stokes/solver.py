@@ -11,7 +11,7 @@ from .krylov import Workspace, gmres
 from .precond import StokesPreconditioner, precision_for
 
 __all__ = ["ConvergenceError", "SolveInfo", "solve_system", "krylov_workspace",
-           "KRYLOV_MEMORY_BYTES"]
+           "build_preconditioner", "KRYLOV_MEMORY_BYTES"]
 
 KRYLOV_MEMORY_BYTES = 4 * 1024**3
 """Memory budget of the GMRES basis used to choose the default restart length."""
@@ -33,6 +33,14 @@ def krylov_workspace(dofs: int, precision: str, restart: int | None = None) -> W
         per_vector = 8   # bytes: one double V, or a float32 V and a float32 Z
         restart = int(min(40, max(15, KRYLOV_MEMORY_BYTES // (per_vector * max(dofs, 1)) - 1)))
     return Workspace(dofs, restart, z_dtype, v_dtype=v_dtype)
+
+
+def build_preconditioner(system, schur: str, precision: str, workspace: Workspace):
+    """:class:`~voxperm.stokes.precond.StokesPreconditioner` of ``system``, built while
+    a background thread maps the pages of ``workspace`` (pyamg's set-up holds the GIL
+    and leaves a core idle; :meth:`~voxperm.stokes.krylov.Workspace.mapping_pages`)."""
+    with workspace.mapping_pages():
+        return StokesPreconditioner(system, schur=schur, precision=precision)
 
 
 class ConvergenceError(RuntimeError):
@@ -154,10 +162,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
     if (ws.Z is None) != (z_dtype is None) or ws.n != b.size:
         raise ValueError(f"the GMRES workspace ({ws.n} unknowns, stored vectors {ws.z_dtype}) does "
                          f"not fit this solve ({b.size}, {z_dtype}): make it with krylov_workspace")
-    P = preconditioner
-    if P is None:
-        with ws.mapping_pages():   # the basis's pages are mapped while pyamg holds the GIL
-            P = StokesPreconditioner(system, schur=schur, precision=precision)
+    P = preconditioner or build_preconditioner(system, schur, precision, ws)
     info.setup_seconds = time.perf_counter() - t0
     # the operator and the preconditioner write into work vectors of their own:
     # no allocation per iteration (see voxperm.stokes.krylov)
