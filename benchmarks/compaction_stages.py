@@ -25,7 +25,7 @@ from pathlib import Path
 from voxperm.dem.compaction import CompactionConfig, compact
 from voxperm.dem.config import load_config
 from voxperm.dem.pluviation import pluviate
-from voxperm.io.packing import read_packing, write_packing
+from voxperm.dem.packing import read_packing, write_packing
 
 HERE = Path(__file__).resolve().parent
 

@@ -24,7 +24,8 @@ import numpy as np
 
 from voxperm.dem.particles import random_quaternions
 from voxperm.raster import Grains, rasterize
-from voxperm.raster.grains import ELLIPSOID, SPHERE, quat_to_matrix
+from voxperm.geometry import quat_to_matrix
+from voxperm.raster.grains import ELLIPSOID, SPHERE
 
 
 def sphere_case(n=10_000, size=512, h=1e-6, seed=0):

@@ -8,7 +8,7 @@ import pytest
 from voxperm.cli import main
 from voxperm.dem import Material, ellipsoid_clump
 from voxperm.dem.particles import Assembly, random_quaternions
-from voxperm.io.packing import read_csv, read_packing, write_csv
+from voxperm.dem.packing import read_csv, read_packing, write_csv
 
 SMALL = """
 seed = 3

@@ -12,7 +12,7 @@ from voxperm.dem.config import PackConfig
 from voxperm.dem.fabric import ISOTROPIC_MEAN_INCLINATION_DEG, ISOTROPIC_MEAN_PLATE_INCLINATION_DEG
 from voxperm.dem.pluviation import pluviate
 from voxperm.dem.sampling import Distribution, GrainClass
-from voxperm.io.packing import read_packing, write_packing
+from voxperm.dem.packing import read_packing, write_packing
 
 
 def _bed(tmp, classes=None, n=300, name="bed.h5", **extra):

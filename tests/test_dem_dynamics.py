@@ -4,7 +4,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from voxperm.dem import Assembly, Material, Settings, Simulation, Walls, ellipsoid_clump
-from voxperm.dem.particles import quat_to_matrix
+from voxperm.geometry import quat_to_matrix
 from voxperm.dem.pluviation import _rsa
 
 R = 4.5e-6

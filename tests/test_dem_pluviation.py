@@ -11,7 +11,7 @@ from voxperm.dem import Material
 from voxperm.dem.config import PackConfig
 from voxperm.dem.pluviation import pluviate
 from voxperm.dem.sampling import Distribution, GrainClass
-from voxperm.io.packing import read_packing, write_checkpoint
+from voxperm.dem.packing import read_packing, write_checkpoint
 
 D = 9e-6
 
@@ -184,7 +184,7 @@ def test_resume_refuses_other_config(tmp_path):
     ck = tmp_path / "x.ckpt"
     write_checkpoint(ck, cfg, res.simulation, res.log, 1.0)
     other = replace(cfg, material=Material(kn=0.03, friction=0.1))
-    from voxperm.io.packing import PackingError
+    from voxperm.dem.packing import PackingError
     with pytest.raises(PackingError, match="different configuration"):
         pluviate(other, progress=False, checkpoint=ck, resume=True)
     assert read_packing(ck).state is not None
@@ -193,7 +193,8 @@ def test_resume_refuses_other_config(tmp_path):
 def test_periodic_porosity_measure_counts_wrapped_grains():
     # Simple cubic lattice straddling the periodic faces: porosity 1 - pi/6;
     # the voxel-centre estimate at 24 voxels per diameter is within 0.5 %.
-    from voxperm.dem.measure import periodic_images, porosity_in_box
+    from voxperm.dem.measure import porosity_in_box
+    from voxperm.geometry import periodic_images
     n, d = 4, 10e-6
     g = np.stack(np.meshgrid(*[np.arange(n) * d] * 3, indexing="ij"), -1).reshape(-1, 3)
     xyzr = np.column_stack([g, np.full(len(g), d / 2)])

@@ -134,7 +134,7 @@ def test_flat_release_orientations():
     # axis a as close to horizontal (its inclination cannot exceed the tilt),
     # azimuth uniform (|mean of a's horizontal direction| ~ 1/sqrt(n))
     from voxperm.dem.particles import flat_quaternions
-    from voxperm.raster.grains import quat_to_matrix
+    from voxperm.geometry import quat_to_matrix
 
     rng = np.random.default_rng(4)
     R = quat_to_matrix(flat_quaternions(4000, rng, 20.0))
@@ -167,7 +167,7 @@ def test_per_class_release_orientation():
     # together (bit-identical orientations, so old configs give old packings).
     from voxperm.dem.config import ConfigError, parse_config
     from voxperm.dem.pluviation import release_assembly
-    from voxperm.raster.grains import quat_to_matrix
+    from voxperm.geometry import quat_to_matrix
 
     def cfg(rod_extra):
         rod = {"name": "rod", "fraction": 0.5, "shape": "ellipsoid", "size": 6e-6,
@@ -212,7 +212,7 @@ def test_pebble_placement(periodic):
 
     from voxperm.dem.config import ConfigError, parse_config, with_later_defaults
     from voxperm.dem.pluviation import release_assembly
-    from voxperm.raster.grains import quat_to_matrix
+    from voxperm.geometry import quat_to_matrix
 
     L = 80e-6
     def cfg(**box):

@@ -12,7 +12,8 @@ pytest.importorskip("openpnm")
 
 from voxperm.cli import main                      # noqa: E402
 from voxperm.io import read_image                 # noqa: E402
-from voxperm.pnm import compare, pnm_permeability  # noqa: E402
+from voxperm.compare import compare             # noqa: E402
+from voxperm.pnm import pnm_permeability  # noqa: E402
 from voxperm.stokes import permeability           # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -11,11 +11,12 @@ from voxperm.dem.shapes import ellipsoid_clump, sphere
 from voxperm.dem.simulation import Walls
 from voxperm.generators import random_sphere_pack
 from voxperm.io import read_image
-from voxperm.io.packing import write_packing
+from voxperm.dem.packing import write_packing
 from voxperm.raster import (Grains, GrainsError, ResolutionWarning, central_cube, choose_voxel_size,
                             geometric_porosity, rasterize, read_grain_csv, read_grains,
                             spheres_to_image)
-from voxperm.raster.grains import CLUMP, ELLIPSOID, SPHERE, quat_to_matrix
+from voxperm.geometry import quat_to_matrix
+from voxperm.raster.grains import CLUMP, ELLIPSOID, SPHERE
 from voxperm.raster.sample import image_packing
 
 MAT = Material(kn=0.03)

@@ -204,7 +204,7 @@ def test_quick_shenhu_anisotropy_and_its_trend_with_stress(tmp_path):
     test above runs the same study from the stored bed, and the quick homogeneous case
     the pluviation step of the pipeline.  The bed must be the stored one (same seed,
     same code: positions to 1e-9 of the box)."""
-    from voxperm.io.packing import read_packing
+    from voxperm.dem.packing import read_packing
 
     out = tmp_path / "quick_s"
     rc = main(["study", str(SHENHU), "--out", str(out), "--quick", "--workers", "0", "--quiet"])

@@ -1,11 +1,48 @@
 """voxperm: directional permeability of granular sediments and rocks from voxel images.
 
-Pipeline stages live in their own sub-packages: :mod:`voxperm.io` (images),
-:mod:`voxperm.porespace` (connected pore space), :mod:`voxperm.stokes` (the MAC
-Stokes solver and permeability), :mod:`voxperm.raster` (particles to images)
-and :mod:`voxperm.generators` (synthetic test geometries).
-"""
-__version__ = "0.1.0"
+The pipeline, one package per stage (the layers import downwards only)::
 
-MILLIDARCY_M2 = 9.869233e-16
-"""One millidarcy in m²."""
+    geometry, io, porespace, analysis, units    leaves: arrays, files, shapes
+    dem, raster, generators                     packings; packings to images
+    stokes, pnm                                 permeability: MAC Stokes, pore networks
+    pipeline, study                             end-to-end runs
+    cli                                         the ``voxperm`` command
+
+The names below are the public API; everything else is reachable from its
+sub-package.  Importing voxperm loads neither matplotlib, pyvista, Dask nor
+PoreSpy: those load when a figure, a render, a cluster or a network is asked for.
+
+Examples
+--------
+>>> import voxperm
+>>> im = voxperm.read_image("data/sample_spheres.h5")            # doctest: +SKIP
+>>> res = voxperm.permeability(im.pore, im.voxel_size, axes="z")  # doctest: +SKIP
+>>> res.axes["z"].k_mD                                            # doctest: +SKIP
+"""
+from ._version import __version__
+from .dem import Assembly, Material
+from .dem.compaction import CompactionConfig, compact
+from .dem.config import ConfigError, PackConfig, load_config
+from .dem.packing import Packing, read_packing, write_packing
+from .dem.pluviation import PluviationResult, pluviate
+from .dem.pluviation import pluviate as pack
+from .io import ImageError, VoxelImage, read_image, write_image
+from .io.packing import PackingError
+from .pipeline import PackingStudy, solve_packing
+from .pnm import PNMResult, pnm_permeability
+from .raster import Grains, GrainsError, Raster, read_grains, rasterize
+from .stokes import AxisResult, ConvergenceError, PermeabilityResult, permeability
+from .study import StudyConfig, load_study, run_study
+from .units import MILLIDARCY_M2
+
+__all__ = ["__version__", "MILLIDARCY_M2",
+           "read_image", "write_image", "VoxelImage",
+           "permeability", "PermeabilityResult", "AxisResult",
+           "PackConfig", "load_config", "pack", "pluviate", "PluviationResult", "Assembly", "Material",
+           "Packing", "read_packing", "write_packing",
+           "CompactionConfig", "compact",
+           "Grains", "read_grains", "rasterize", "Raster",
+           "solve_packing", "PackingStudy",
+           "pnm_permeability", "PNMResult",
+           "StudyConfig", "load_study", "run_study",
+           "ImageError", "PackingError", "ConfigError", "GrainsError", "ConvergenceError"]

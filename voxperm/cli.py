@@ -15,6 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from .units import MILLIDARCY_M2
 
 __all__ = ["main"]
 
@@ -85,7 +86,7 @@ def _print_table(res, im, out):
     if res.tensor_m2 is not None:
         print("permeability tensor (mD), rows = flux, columns = forcing:", file=out)
         for row in res.tensor_m2:
-            print("  " + "  ".join(f"{v / 9.869233e-16:12.5g}" for v in row), file=out)
+            print("  " + "  ".join(f"{v / MILLIDARCY_M2:12.5g}" for v in row), file=out)
     print(f"peak memory {res.peak_memory_mb:.0f} MB", file=out)
 
 
@@ -206,7 +207,7 @@ def cmd_pack(args):
     from .dem import BlowUpError
     from .dem.config import load_config
     from .dem.pluviation import pluviate
-    from .io.packing import write_csv, write_packing
+    from .dem.packing import write_csv, write_packing
 
     cfg = load_config(args.config).with_overrides(
         seed=args.seed, n_particles=args.n_particles, diameter=args.diameter,
@@ -239,7 +240,7 @@ def cmd_pack(args):
         print(f"voxperm: error: not settled within stop.max_time = {cfg.max_time:g} s simulated "
               f"(unbalanced ratio {st['unbalanced_ratio']:.3g}); the state is in {out} and the "
               f"checkpoint {ckpt}: rerun with a larger --max-time and --resume", file=sys.stderr)
-        from .io.packing import write_checkpoint
+        from .dem.packing import write_checkpoint
         write_checkpoint(ckpt, cfg, sim, res.log, st["seconds"])
         return 4
     if ckpt.exists():
@@ -273,7 +274,7 @@ def _stage_table(records, out):
 def cmd_compact(args):
     from .dem import BlowUpError
     from .dem.compaction import CompactionConfig, compact, parse_stresses
-    from .io.packing import read_packing
+    from .dem.packing import read_packing
 
     cfg = CompactionConfig(stresses_mpa=parse_stresses(args.stress_mpa),
                            youngs_modulus=args.youngs_modulus, local_damping=args.local_damping,
@@ -289,7 +290,7 @@ def cmd_compact(args):
     if args.json:
         _write_json(args.json, records)
     if args.csv_dir:
-        from .io.packing import write_csv
+        from .dem.packing import write_csv
         d = Path(args.csv_dir)
         d.mkdir(parents=True, exist_ok=True)
         for i, r in enumerate(records):
@@ -309,7 +310,7 @@ def cmd_compact(args):
 def cmd_info_packing(args):
     from .dem.pluviation import pack_stats
     from .dem.simulation import Settings, Simulation
-    from .io.packing import read_packing
+    from .dem.packing import read_packing
 
     pk = read_packing(args.image, stage=args.stage)
     asm = pk.assembly
@@ -440,7 +441,7 @@ def cmd_solve_packing(args):
               f"{r.porosity:8.5f} " + " ".join(f"{res.axes[a].k_mD:12.5g}" for a in axes) + f" {t:7.1f}")
     if study.estimates:
         print(f"{'extrapolated':>40} " + " ".join(
-            f"{study.estimates[a].k_extrapolated / 9.869233e-16:12.5g}" for a in axes))
+            f"{study.estimates[a].k_extrapolated / MILLIDARCY_M2:12.5g}" for a in axes))
         print(f"{'error estimate of the finest':>40} " + " ".join(
             f"{study.estimates[a].error_estimate:12.2%}" for a in axes) +
               f"  (order {', '.join(f'{study.estimates[a].order:.2f}' for a in axes)})")
@@ -488,7 +489,7 @@ def cmd_pnm(args):
 
 
 def cmd_compare(args):
-    from .pnm import compare
+    from .compare import compare
 
     im = _read(args)
     axes = ["x", "y", "z"] if args.axis == "all" else [args.axis]
@@ -669,7 +670,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     from .io import ImageError
     from .dem.config import ConfigError
-    from .io.packing import PackingError
+    from .dem.packing import PackingError
     from .raster import GrainsError
     from .stokes import ConvergenceError
 

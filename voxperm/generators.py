@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .raster.spheres import spheres_to_image
+from .geometry import spheres_to_image
 
 __all__ = ["sc_sphere_array", "sc_radius", "random_sphere_pack"]
 
@@ -48,7 +48,7 @@ def random_sphere_pack(shape, diameter: float, solid_fraction: float = 0.60, see
     seed : int
         Random seed (same seed, same pack).
     """
-    from .raster._kernels import relax_overlaps
+    from .geometry._relax import relax_overlaps
 
     box = np.asarray(shape, dtype=np.float64)
     r = diameter / 2.0

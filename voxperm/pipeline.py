@@ -16,6 +16,7 @@ import numpy as np
 
 from .raster.grains import Grains, read_grains
 from .raster.sample import PackingImage, image_packing
+from .units import MILLIDARCY_M2
 
 __all__ = ["PackingStudy", "solve_packing"]
 
@@ -46,7 +47,7 @@ class PackingStudy:
             out["porosity_geometric"] = first.geometric.porosity
         for a, est in self.estimates.items():
             out["axes"][a] = dict(k_levels_m2=est.values, k_extrapolated_m2=est.k_extrapolated,
-                                  k_extrapolated_mD=est.k_extrapolated / 9.869233e-16,
+                                  k_extrapolated_mD=est.k_extrapolated / MILLIDARCY_M2,
                                   error_estimate=est.error_estimate, order=est.order,
                                   order_observed=est.order_observed)
         return out

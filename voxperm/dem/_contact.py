@@ -173,9 +173,3 @@ def series(a, b):
         return 0.0
     return a * b / (a + b)
 
-
-def restitution_from_zeta(zeta: float) -> float:
-    """Inverse of :func:`damping_ratio` (for reports and tests)."""
-    if zeta >= 1.0:
-        return 0.0
-    return float(np.exp(-np.pi * zeta / np.sqrt(1.0 - zeta * zeta)))

@@ -33,7 +33,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from .fabric import fabric_summary, love_weber_stress
-from .measure import interior_box, periodic_images, porosity_in_box, porosity_profile
+from .measure import cell_spheres, interior_box, porosity_in_box, porosity_profile
 from .servo import add_top_wall, set_servo, wall_area
 from .simulation import Settings, Simulation
 
@@ -99,10 +99,6 @@ def _top(sim):
     return sim.walls.index("z+")
 
 
-def _bed_top(sim):
-    return float(np.max(sim.ppos[:, 2] + sim.prad))
-
-
 def _build(pk, cfg: CompactionConfig, walls):
     settings = Settings(gravity=(0.0, 0.0, -9.81), fluid=None, local_damping=cfg.local_damping,
                         density_scaling=cfg.density_scaling, safety=cfg.safety)
@@ -122,7 +118,7 @@ def prepare(pk, cfg: CompactionConfig, progress=None):
     """Simulation ready for loading: the pluviated bed with a top wall just
     above it (the 0 MPa state; grains still at the packing's stiffness).
 
-    ``pk`` is a :class:`voxperm.io.packing.Packing`.
+    ``pk`` is a :class:`voxperm.dem.packing.Packing`.
     """
     asm = pk.assembly
     walls = add_top_wall(pk.walls, _bed_top_asm(asm) + 0.05 * float(np.mean(asm.pebble_radius)))
@@ -215,14 +211,8 @@ def _set_stiffness(sim, kn, ratio):
 
 
 def _porosity(sim):
-    xyzr = np.column_stack([sim.ppos, sim.prad])
+    xyzr = cell_spheres(np.column_stack([sim.ppos, sim.prad]), sim.lo, sim.hi, sim.periodic)
     lo, hi = sim.wall_box()          # floor to top wall, wall to wall (or the period)
-    if sim.periodic.any():
-        wr = xyzr.copy()
-        for a in range(3):
-            if sim.periodic[a]:
-                wr[:, a] = sim.lo[a] + (wr[:, a] - sim.lo[a]) % (sim.hi[a] - sim.lo[a])
-        xyzr = periodic_images(wr, sim.lo, sim.hi, sim.periodic)
     margin = 4.0 * float(np.max(sim.prad))
     per = tuple(sim.periodic)
     blo, bhi = interior_box(lo, hi, hi[2], margin, per)
@@ -286,7 +276,7 @@ def _write_stage(path, pk, cfg, sim, rec, index, source):
     import h5py
 
     from ..io.images import atomic_path
-    from ..io.packing import write_packing_group
+    from .packing import write_packing_group
 
     tmp = atomic_path(path)
     try:
@@ -336,7 +326,7 @@ def _finished_stages(path, cfg):
 def compact(packing, cfg: CompactionConfig, out, resume=False, progress=True, on_stage=None):
     """Run the staged loading of ``packing`` (a path or a Packing) into the
     stage file ``out``.  Returns the list of stage records."""
-    from ..io.packing import Packing, read_packing, read_packing_group
+    from .packing import Packing, read_packing, read_packing_group
 
     pk = packing if isinstance(packing, Packing) else read_packing(packing)
     source = getattr(pk, "source", str(packing))

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .particles import quat_to_matrix
+from ..geometry import quat_to_matrix
 
 __all__ = ["love_weber_stress", "inclinations", "orientation_fabric", "contact_fabric",
            "fabric_summary", "ISOTROPIC_MEAN_INCLINATION_DEG",

@@ -1,7 +1,7 @@
 """Measures of a packing: bed surface, interior porosity, porosity profile.
 
-Porosity is measured on a voxel grid (voxel-centre test, the rasteriser of
-:mod:`voxperm.raster`) with at least ``voxels_per_diameter`` voxels across the
+Porosity is measured on a voxel grid (voxel-centre test,
+:func:`voxperm.geometry.spheres_to_image`) with at least ``voxels_per_diameter`` voxels across the
 smallest pebble; the grid error is below 0.5 % of porosity at the default 12.
 """
 from __future__ import annotations
@@ -10,10 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..raster import spheres_to_image
-from ..raster.grains import bed_surface
+from ..geometry import bed_surface, periodic_images, spheres_to_image, wrap_into_cell
 
-__all__ = ["bed_surface", "interior_box", "periodic_images", "porosity_in_box", "porosity_profile", "BedMeasure",
+__all__ = ["interior_box", "porosity_in_box", "porosity_profile", "cell_spheres", "BedMeasure",
            "measure_bed", "terminal_velocity"]
 
 
@@ -34,22 +33,29 @@ def interior_box(lo, hi, surface, margin, periodic=(False, False, False)):
     return blo, bhi
 
 
-def periodic_images(xyzr, lo, hi, periodic):
-    """The spheres plus their images across periodic faces (those within one
-    radius of a face), so a box measure near the faces sees the whole grains."""
-    out = np.asarray(xyzr, float)
-    for a in range(3):
-        if not periodic[a]:
-            continue
-        L = hi[a] - lo[a]
-        near_lo = out[:, a] - out[:, 3] < lo[a]
-        near_hi = out[:, a] + out[:, 3] > hi[a]
-        up = out[near_lo].copy()
-        up[:, a] += L
-        dn = out[near_hi].copy()
-        dn[:, a] -= L
-        out = np.vstack([out, up, dn])
-    return out
+def cell_spheres(xyzr, lo, hi, periodic) -> np.ndarray:
+    """Spheres wrapped into the periodic cell, plus their images across the
+    periodic faces: what a box measure near those faces must see.
+
+    Parameters
+    ----------
+    xyzr : array_like, shape (n, 4)
+        Spheres and pebbles (x, y, z, r), metres.
+    lo, hi : array_like, shape (3,)
+        Corners of the cell.
+    periodic : sequence of 3 bool
+        Periodic axes; with none, ``xyzr`` is returned as it is.
+
+    Returns
+    -------
+    ndarray, shape (m, 4)
+    """
+    xyzr = np.asarray(xyzr, float)
+    if not any(periodic):
+        return xyzr
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float)
+    return periodic_images(wrap_into_cell(xyzr, lo, hi, periodic), lo, hi, periodic)
 
 
 def _grid(blo, bhi, h):
@@ -112,14 +118,7 @@ def measure_bed(xyzr, lo, hi, periodic=(False, False, False), margin=None) -> Be
     xyzr = np.asarray(xyzr, float)
     if margin is None:
         margin = 4.0 * float(np.max(xyzr[:, 3]))
-    if any(periodic):
-        lo_w = np.array(lo, float)
-        hi_w = np.array(hi, float)
-        wrapped = xyzr.copy()
-        for a in range(3):
-            if periodic[a]:
-                wrapped[:, a] = lo_w[a] + (wrapped[:, a] - lo_w[a]) % (hi_w[a] - lo_w[a])
-        xyzr = periodic_images(wrapped, lo_w, hi_w, periodic)
+    xyzr = cell_spheres(xyzr, lo, hi, periodic)
     surf = bed_surface(xyzr, lo, hi)
     blo, bhi = interior_box(lo, [hi[0], hi[1], surf], surf, margin, periodic)
     return BedMeasure(surf, margin, blo, bhi, porosity_in_box(xyzr, blo, bhi))

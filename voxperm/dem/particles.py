@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..raster.grains import quat_to_matrix  # noqa: F401  (re-exported)
+from ..geometry import quat_multiply, quat_to_matrix
 
-__all__ = ["Material", "Assembly", "random_quaternions", "quat_to_matrix", "spatial_order"]
+__all__ = ["Material", "Assembly", "random_quaternions", "flat_quaternions", "spatial_order"]
 
 
 @dataclass(frozen=True)
@@ -111,13 +111,7 @@ def flat_quaternions(n, rng, max_tilt_deg=30.0):
     qz = np.column_stack([np.cos(psi / 2), np.zeros(n), np.zeros(n), np.sin(psi / 2)])
     s = np.sin(theta / 2)
     qt = np.column_stack([np.cos(theta / 2), s * np.cos(phi), s * np.sin(phi), np.zeros(n)])
-    # Hamilton product qt * qz: first turn about z, then tilt
-    w1, x1, y1, z1 = qt.T
-    w2, x2, y2, z2 = qz.T
-    q = np.column_stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-                         w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                         w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                         w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    q = quat_multiply(qt, qz)           # first turn about z, then tilt
     q /= np.linalg.norm(q, axis=1)[:, None]
     q[q[:, 0] < 0] *= -1
     return q

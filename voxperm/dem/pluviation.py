@@ -25,7 +25,8 @@ import numpy as np
 
 from .config import PackConfig
 from .measure import measure_bed, terminal_velocity
-from .particles import Assembly, flat_quaternions, quat_to_matrix, random_quaternions, spatial_order
+from ..geometry import quat_to_matrix
+from .particles import Assembly, flat_quaternions, random_quaternions, spatial_order
 from .sampling import sample_grains
 from .simulation import Settings, Simulation, Walls
 
@@ -282,7 +283,7 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
         an uninterrupted run).
     on_checkpoint : optional callback ``f(sim, log)`` after each checkpoint.
     """
-    from ..io.packing import read_checkpoint, write_checkpoint
+    from .packing import read_checkpoint, write_checkpoint
 
     log: list = []
     sim = None

@@ -16,7 +16,8 @@ import numpy as np
 from . import _stepper
 from ._contact import damping_ratio, pair_constants
 from ._forces import HIST
-from .particles import Assembly, quat_to_matrix
+from ..geometry import quat_to_matrix
+from .particles import Assembly
 from .timestep import critical_time_step
 
 __all__ = ["Fluid", "Walls", "Settings", "Simulation", "BlowUpError"]

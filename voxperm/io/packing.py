@@ -1,4 +1,4 @@
-"""Packing files (HDF5) and sphere lists (CSV).
+"""Packing files (HDF5) and CSV tables, as plain arrays.
 
 HDF5 layout of a packing (a file, or one group of a file such as a compaction
 stage ``/stages/003``)::
@@ -18,10 +18,12 @@ stage ``/stages/003``)::
     state/  (checkpoints only) every evolving engine array, so a run resumes
             bit for bit
 
-CSV sphere lists: a header line ``x,y,z,r`` and one sphere or pebble per row,
-in metres; extra columns are allowed and ignored on import, except ``body`` (rows
-with the same body id form one rigid clump).  This is what most DEM codes
-(PFC ``ball list``, LIGGGHTS/LAMMPS dumps, Yade ``export.text``) can write.
+This module reads and writes that layout as dictionaries of numpy arrays
+(:class:`PackingArrays`); :mod:`voxperm.dem.packing` turns them into DEM
+objects and :mod:`voxperm.raster.grains` into grains to draw.
+
+CSV tables (:func:`read_table`, :func:`write_table`): a header line naming the
+columns, one row per line, ``#`` comment lines.
 """
 from __future__ import annotations
 
@@ -36,31 +38,68 @@ import numpy as np
 
 from .images import atomic_path
 
-__all__ = ["Packing", "write_packing", "read_packing", "write_packing_group", "read_packing_group",
-           "write_csv", "read_csv", "read_table", "open_packing_group", "write_checkpoint", "read_checkpoint", "PackingError",
-           "FORMAT"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "BODY_FIELDS", "WALL_FIELDS", "PackingError", "PackingArrays",
+           "write_packing_group", "read_packing_group", "write_packing_file", "open_packing_group",
+           "read_table", "write_table"]
 
 FORMAT = "voxperm-packing"
 FORMAT_VERSION = 1
 
-_BODY_FIELDS = ("position", "quaternion", "velocity", "angular_velocity", "mass", "volume",
-                "inertia", "semi_axes", "shape_class", "is_sphere", "fixed", "fixed_rotation",
-                "kn", "ks", "friction", "rolling_friction", "restitution")
+BODY_FIELDS = ("position", "quaternion", "velocity", "angular_velocity", "mass", "volume",
+               "inertia", "semi_axes", "shape_class", "is_sphere", "fixed", "fixed_rotation",
+               "kn", "ks", "friction", "rolling_friction", "restitution")
+"""Per-body datasets under ``bodies/`` (besides ``pebble_start``)."""
+WALL_FIELDS = ("point", "normal", "velocity", "kn", "friction", "servo", "measured")
+"""Per-wall datasets under ``walls/``."""
 
 
 class PackingError(ValueError):
-    """A packing file or sphere list is missing, corrupt or of the wrong kind."""
+    """A packing file or table is missing, corrupt or of the wrong kind."""
 
 
 @dataclass
-class Packing:
-    """A packing read from a file."""
+class PackingArrays:
+    """One packing as stored: plain arrays and decoded JSON attributes.
 
-    assembly: object
+    Attributes
+    ----------
+    bodies : dict of str to ndarray
+        The datasets of ``bodies/`` (:data:`BODY_FIELDS` and ``pebble_start``).
+    class_names : list of str
+        Names of the shape classes (``shape_class`` indexes them).
+    pebble_offset : ndarray, shape (M, 3)
+        Pebble centres in the body frame (m).
+    pebble_radius : ndarray, shape (M,)
+        Pebble radii (m).
+    lo, hi : ndarray, shape (3,)
+        Corners of the box (m).
+    periodic : ndarray of bool, shape (3,)
+        Periodic axes.
+    walls : dict of str to ndarray, or None
+        The datasets of ``walls/`` (:data:`WALL_FIELDS`).
+    wall_names : list of str
+        Names of the walls (``"x-"``, ... ``"z+"``).
+    config, stats : dict
+        Decoded JSON attributes.
+    log : list
+        Decoded JSON log records.
+    attrs : dict
+        The other attributes (format, version, seed, created, ...).
+    state : dict of str to ndarray, or None
+        Engine state of a checkpoint.
+    source : str
+        Where it was read from (file, or ``file:stage``).
+    """
+
+    bodies: dict
+    class_names: list
+    pebble_offset: np.ndarray
+    pebble_radius: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
     periodic: np.ndarray
-    walls: object
+    walls: dict | None = None
+    wall_names: list = field(default_factory=list)
     config: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
     log: list = field(default_factory=list)
@@ -70,90 +109,124 @@ class Packing:
 
 
 def _version():
-    from .. import __version__
+    from .._version import __version__
     return __version__
 
 
-def write_packing_group(g, assembly, lo, hi, periodic, walls=None, config=None, stats=None,
-                        log=None, state=None, seed=None):
-    """Write a packing into an open h5py group ``g``."""
+def write_packing_group(g, arrays: PackingArrays, seed=None) -> None:
+    """Write a packing into an open h5py group.
+
+    Parameters
+    ----------
+    g : h5py.Group or h5py.File
+        An empty group open for writing.
+    arrays : PackingArrays
+        What to store (``attrs`` and ``source`` are not written).
+    seed : int, optional
+        Stored as the ``seed`` attribute.
+    """
     g.attrs["format"] = FORMAT
     g.attrs["format_version"] = FORMAT_VERSION
     g.attrs["voxperm_version"] = _version()
     g.attrs["created"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
     if seed is not None:
         g.attrs["seed"] = int(seed)
-    g.attrs["config"] = json.dumps(config or {})
-    g.attrs["stats"] = json.dumps(stats or {}, default=float)
+    g.attrs["config"] = json.dumps(arrays.config or {})
+    g.attrs["stats"] = json.dumps(arrays.stats or {}, default=float)
     b = g.create_group("bodies")
-    for name in _BODY_FIELDS:
-        b.create_dataset(name, data=np.asarray(getattr(assembly, name)))
-    b.create_dataset("pebble_start", data=np.asarray(assembly.pebble_start, np.int64))
-    b.attrs["class_names"] = json.dumps(list(assembly.class_names))
+    for name in BODY_FIELDS:
+        b.create_dataset(name, data=np.asarray(arrays.bodies[name]))
+    b.create_dataset("pebble_start", data=np.asarray(arrays.bodies["pebble_start"], np.int64))
+    b.attrs["class_names"] = json.dumps(list(arrays.class_names))
     p = g.create_group("pebbles")
-    p.create_dataset("offset", data=np.asarray(assembly.pebble_offset, float))
-    p.create_dataset("radius", data=np.asarray(assembly.pebble_radius, float))
+    p.create_dataset("offset", data=np.asarray(arrays.pebble_offset, float))
+    p.create_dataset("radius", data=np.asarray(arrays.pebble_radius, float))
     bx = g.create_group("box")
-    bx.attrs["lo"] = np.asarray(lo, float)
-    bx.attrs["hi"] = np.asarray(hi, float)
-    bx.attrs["periodic"] = np.asarray(periodic, bool)
-    if walls is not None:
+    bx.attrs["lo"] = np.asarray(arrays.lo, float)
+    bx.attrs["hi"] = np.asarray(arrays.hi, float)
+    bx.attrs["periodic"] = np.asarray(arrays.periodic, bool)
+    if arrays.walls is not None:
         w = g.create_group("walls")
-        for name in ("point", "normal", "velocity", "kn", "friction", "servo", "measured"):
-            w.create_dataset(name, data=np.asarray(getattr(walls, name), float))
-        w.attrs["names"] = json.dumps(list(walls.names))
-    g.attrs["log"] = json.dumps(log or [], default=float)
-    if state is not None:
+        for name in WALL_FIELDS:
+            w.create_dataset(name, data=np.asarray(arrays.walls[name], float))
+        w.attrs["names"] = json.dumps(list(arrays.wall_names))
+    g.attrs["log"] = json.dumps(arrays.log or [], default=float)
+    if arrays.state is not None:
         s = g.create_group("state")
-        for k, v in state.items():
+        for k, v in arrays.state.items():
             s.create_dataset(k, data=np.asarray(v))
 
 
-def read_packing_group(g, source="") -> Packing:
-    """Read a packing from an open h5py group."""
-    from ..dem.particles import Assembly
-    from ..dem.simulation import Walls
+def read_packing_group(g, source: str = "") -> PackingArrays:
+    """Read a packing from an open h5py group.
 
+    Parameters
+    ----------
+    g : h5py.Group or h5py.File
+        A group written by :func:`write_packing_group`.
+    source : str
+        Named in error messages and stored in the result.
+
+    Returns
+    -------
+    PackingArrays
+
+    Raises
+    ------
+    PackingError
+        When the group is not a voxperm packing or a dataset is missing.
+    """
     if g.attrs.get("format") != FORMAT or "bodies" not in g or "pebbles" not in g:
         raise PackingError(f"{source}: not a voxperm packing (no 'format = {FORMAT}' with bodies "
                            "and pebbles); write packings with 'voxperm pack' or import a CSV")
     try:
         b = g["bodies"]
-        kw = {name: b[name][()] for name in _BODY_FIELDS}
-        asm = Assembly(pebble_start=b["pebble_start"][()], pebble_offset=g["pebbles/offset"][()],
-                       pebble_radius=g["pebbles/radius"][()],
-                       class_names=json.loads(b.attrs.get("class_names", '["sphere"]')), **kw)
+        bodies = {name: b[name][()] for name in BODY_FIELDS + ("pebble_start",)}
         bx = g["box"]
-        lo, hi, per = bx.attrs["lo"], bx.attrs["hi"], bx.attrs["periodic"]
-        walls = None
+        walls, names = None, []
         if "walls" in g:
             w = g["walls"]
-            walls = Walls(w["point"][()], w["normal"][()], w["velocity"][()], w["kn"][()],
-                          w["friction"][()], names=json.loads(w.attrs["names"]),
-                          servo=w["servo"][()] if "servo" in w else None,
-                          measured=w["measured"][()] if "measured" in w else None)
-        state = None
-        if "state" in g:
-            state = {k: g["state"][k][()] for k in g["state"]}
+            walls = {name: w[name][()] for name in WALL_FIELDS if name in w}
+            names = json.loads(w.attrs["names"])
+        state = {k: g["state"][k][()] for k in g["state"]} if "state" in g else None
         attrs = {k: (v.item() if hasattr(v, "item") and np.ndim(v) == 0 else v)
                  for k, v in g.attrs.items() if k not in ("config", "stats", "log")}
-        return Packing(asm, np.array(lo, float), np.array(hi, float), np.array(per, bool), walls,
-                       json.loads(g.attrs.get("config", "{}")), json.loads(g.attrs.get("stats", "{}")),
-                       json.loads(g.attrs.get("log", "[]")), attrs, state, source)
+        return PackingArrays(bodies, json.loads(b.attrs.get("class_names", '["sphere"]')),
+                             g["pebbles/offset"][()], g["pebbles/radius"][()],
+                             np.array(bx.attrs["lo"], float), np.array(bx.attrs["hi"], float),
+                             np.array(bx.attrs["periodic"], bool), walls, names,
+                             json.loads(g.attrs.get("config", "{}")),
+                             json.loads(g.attrs.get("stats", "{}")),
+                             json.loads(g.attrs.get("log", "[]")), attrs, state, source)
     except (KeyError, ValueError, TypeError) as e:
         raise PackingError(f"{source}: corrupt packing ({e}); rewrite it with 'voxperm pack'") from None
 
 
-def write_packing(path, assembly, lo, hi, periodic, walls=None, config=None, stats=None, log=None,
-                  state=None, seed=None) -> Path:
-    """Write a packing HDF5 file atomically (temporary file, then rename)."""
+def write_packing_file(path, arrays: PackingArrays, seed=None) -> Path:
+    """Write a packing HDF5 file atomically (temporary file, then rename).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; an existing file is replaced only once the new
+        one is complete.
+    arrays : PackingArrays
+        What to store.
+    seed : int, optional
+        Stored as the ``seed`` attribute.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     import h5py
 
     path = Path(path)
     tmp = atomic_path(path)
     try:
         with h5py.File(tmp, "w") as f:
-            write_packing_group(f, assembly, lo, hi, periodic, walls, config, stats, log, state, seed)
+            write_packing_group(f, arrays, seed)
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -163,9 +236,27 @@ def write_packing(path, assembly, lo, hi, periodic, walls=None, config=None, sta
 
 @contextmanager
 def open_packing_group(path, stage=None):
-    """Open a packing file and yield ``(group, label)``: the file itself, or
-    stage ``stage`` (index or name; default the last) of a staged file (groups
-    under ``/stages``)."""
+    """Open a packing file and yield ``(group, label)``.
+
+    Parameters
+    ----------
+    path : str or Path
+        A packing file, or a staged file (groups under ``/stages``).
+    stage : int or str, optional
+        Stage index or name of a staged file; default the last stage.
+
+    Yields
+    ------
+    group : h5py.Group
+        The file itself or the stage's group.
+    label : str
+        ``path`` or ``path:stage``, for messages.
+
+    Raises
+    ------
+    PackingError
+        When the file is missing, not HDF5, or has no such stage.
+    """
     import h5py
 
     path = Path(path)
@@ -184,7 +275,7 @@ def open_packing_group(path, stage=None):
                 yield f, str(path)
             return
         if "stages" not in f:
-            raise PackingError(f"{path}: has no stages; drop --stage")
+            raise PackingError(f"{path}: has no stages; leave the stage out")
         names = sorted(f["stages"])
         key = str(stage)
         if key not in f["stages"]:
@@ -196,26 +287,34 @@ def open_packing_group(path, stage=None):
         yield f["stages"][key], f"{path}:{key}"
 
 
-def read_packing(path, stage=None) -> Packing:
-    """Read a packing file, or stage ``stage`` (index or name) of a staged file
-    (groups under ``/stages``; default the last)."""
-    with open_packing_group(path, stage) as (g, label):
-        return read_packing_group(g, label)
+def write_table(path, columns, rows, formats=None) -> Path:
+    """Write a CSV table with a header line, atomically.
 
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    columns : sequence of str
+        Column names (the header).
+    rows : array_like, shape (n, len(columns))
+        The values.
+    formats : sequence of str, optional
+        One format spec per column (default ``".10e"``).
 
-# -- CSV -----------------------------------------------------------------------------
-def write_csv(path, assembly) -> Path:
-    """All spheres and pebbles as ``x,y,z,r,body,class`` rows (metres)."""
-    xyzr = assembly.spheres_xyzr()
-    body = assembly.pebble_body
-    cls = np.asarray(assembly.shape_class)[body]
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
+    rows = np.asarray(rows)
+    formats = formats or [".10e"] * len(columns)
     tmp = atomic_path(path)
     try:
         with open(tmp, "w") as fh:
-            fh.write("x,y,z,r,body,class\n")
-            for (x, y, z, r), bi, ci in zip(xyzr, body, cls):
-                fh.write(f"{x:.10e},{y:.10e},{z:.10e},{r:.10e},{bi},{ci}\n")
+            fh.write(",".join(columns) + "\n")
+            for row in rows:
+                fh.write(",".join(format(v, f) for v, f in zip(row.tolist(), formats)) + "\n")
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -226,11 +325,30 @@ def write_csv(path, assembly) -> Path:
 def read_table(path, need=("x", "y", "z", "r"), error=None):
     """Read a numeric CSV table with a header line.
 
-    Returns ``(columns, data)``: the lower-cased column names and a float
-    array (rows, columns).  Blank lines and lines starting with ``#`` are
-    skipped; separators are commas (or semicolons).  A row with the wrong
-    number of values or a value that is not a number raises ``error``
-    (default :class:`PackingError`) naming the file, the line and the column.
+    Blank lines and lines starting with ``#`` are skipped; separators are
+    commas (or semicolons).
+
+    Parameters
+    ----------
+    path : str or Path
+        The table.
+    need : sequence of str
+        Columns the header must name.
+    error : type of Exception, optional
+        Raised on bad input (default :class:`PackingError`).
+
+    Returns
+    -------
+    columns : list of str
+        The lower-cased column names.
+    data : ndarray, shape (rows, columns)
+        The values.
+
+    Raises
+    ------
+    PackingError
+        (or ``error``) naming the file, the line and the column of a row with
+        the wrong number of values or a value that is not a finite number.
     """
     error = error or PackingError
     path = Path(path)
@@ -276,86 +394,3 @@ def read_table(path, need=("x", "y", "z", "r"), error=None):
     if not rows:
         raise error(f"{path}: no data rows after the header")
     return cols, np.array(rows, float)
-
-
-def read_csv(path, material=None, scale: float = 1.0):
-    """Import a sphere list (header with at least x, y, z, r; optional ``body``
-    column groups rows into rigid clumps).  Returns an Assembly.
-
-    ``scale`` multiplies coordinates and radii (e.g. 1e-6 for a file in µm).
-    """
-    from ..dem.particles import Assembly, Material
-    from ..dem.shapes import principal_frame, sphere
-
-    cols, data = read_table(path, need=("x", "y", "z", "r"))
-    need = ["x", "y", "z", "r"]
-    xyzr = data[:, [cols.index(c) for c in need]] * scale
-    if not np.all(np.isfinite(xyzr)) or np.any(xyzr[:, 3] <= 0):
-        raise PackingError(f"{path}: non-finite values or non-positive radii")
-    material = material or Material(kn=0.03)
-    if "body" not in cols:
-        return Assembly.spheres(xyzr[:, :3], xyzr[:, 3], material)
-    body = data[:, cols.index("body")].astype(np.int64)
-    shapes, centres, quats = [], [], []
-    for bid in np.unique(body):
-        rows = xyzr[body == bid]
-        if len(rows) == 1:
-            shapes.append(sphere(rows[0, 3]))
-            centres.append(rows[0, :3])
-            quats.append([1.0, 0, 0, 0])
-            continue
-        # principal frame of the union: offsets there, orientation from it
-        shp, com, E = principal_frame(rows[:, :3], rows[:, 3], 64)
-        shapes.append(shp)
-        centres.append(com)
-        quats.append(_matrix_to_quat(E))
-    return Assembly.from_shapes(shapes, np.array(centres), np.array(quats), material=material)
-
-
-def _matrix_to_quat(R):
-    """Unit quaternion (w, x, y, z) of a rotation matrix."""
-    R = np.asarray(R, float)
-    t = np.trace(R)
-    if t > 0:
-        s = 2.0 * np.sqrt(1.0 + t)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-        q = np.empty(4)
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
-    q = np.asarray(q, float)
-    return q / np.linalg.norm(q)
-
-
-# -- checkpoints ---------------------------------------------------------------------
-def write_checkpoint(path, cfg, sim, log, wall_seconds):
-    """Checkpoint of a running pluviation (atomic)."""
-    st = sim.state()
-    st["wall_seconds"] = float(wall_seconds)
-    write_packing(path, sim.assembly, sim.lo, sim.hi, sim.periodic, sim.walls, cfg.to_dict(),
-                  {}, log, st, cfg.seed)
-
-
-def read_checkpoint(path, cfg):
-    """``(assembly, zone_top, state, log, wall_seconds)`` from a checkpoint, or
-    None when there is none.  Refuses a checkpoint of another configuration."""
-    path = Path(path)
-    if not path.is_file():
-        return None
-    pk = read_packing(path)
-    if pk.state is None:
-        raise PackingError(f"{path}: not a checkpoint (no state group)")
-    def dynamics(d):      # the stop criteria may change between runs; nothing else may
-        return {k: v for k, v in d.items() if k != "stop"}
-    from ..dem.config import with_later_defaults
-    if dynamics(with_later_defaults(cfg.to_dict())) != dynamics(with_later_defaults(pk.config)):
-        raise PackingError(f"{path}: checkpoint of a different configuration; "
-                           "use the same config and flags, or delete the checkpoint")
-    st = pk.state
-    wall = float(st.pop("wall_seconds", 0.0))
-    return pk.assembly, float(pk.hi[2]), st, pk.log, wall

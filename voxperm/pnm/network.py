@@ -38,11 +38,11 @@ import numpy as np
 
 from ..io.images import ImageError, check_pore, parse_voxel_size
 from ..porespace import axis_index, flowing_fluid
+from ..units import MILLIDARCY_M2
 
 __all__ = ["PNMAxis", "PNMResult", "extract_network", "pnm_permeability", "SIZE_FACTOR_MODELS",
            "DEFAULT_MODEL"]
 
-MD = 9.869233e-16
 DEFAULT_MODEL = "pyramids_and_cuboids"
 SIZE_FACTOR_MODELS = ("pyramids_and_cuboids", "cones_and_cylinders", "spheres_and_cylinders",
                       "cubes_and_cuboids", "circles_and_rectangles", "squares_and_rectangles",
@@ -258,7 +258,7 @@ def pnm_permeability(pore, voxel_size, axis="z", *, model: str = DEFAULT_MODEL,
             pfull[np.flatnonzero(keep)] = sf["pore.pressure"]
             pressures[name] = pfull
         clipped = int(np.sum(net["throat.size_factor_clipped"]))
-        out[name] = PNMAxis(name, float(k), float(k / MD), True, t_ext + flow, t_ext, flow,
+        out[name] = PNMAxis(name, float(k), float(k / MILLIDARCY_M2), True, t_ext + flow, t_ext, flow,
                             int(net.Np), int(net.Nt), n_trim, clipped, q_in, -q_out,
                             message=f"{clipped} conduits had negative segment lengths (overlapping "
                                     "pores); set to zero" if clipped else "")

@@ -8,12 +8,12 @@
 * :mod:`.subvolume` -- central cubes with a margin check, voxel-size choice;
 * :mod:`.porosity` -- the porosity of a box from the geometry itself
   (exact sphere-box volumes), the reference of the image's own error;
-* :func:`spheres_to_image` -- spheres given in voxel units (generators).
+* :func:`spheres_to_image` -- spheres given in voxel units (from :mod:`voxperm.geometry`).
 """
 from .draw import Raster, grid_for_box, rasterize
 from .grains import Grains, GrainsError, read_grain_csv, read_grains, sample_box
 from .porosity import GeometricPorosity, geometric_porosity
-from .spheres import spheres_to_image
+from ..geometry import spheres_to_image
 from .subvolume import ResolutionWarning, central_cube, check_box, choose_voxel_size
 
 __all__ = ["Raster", "rasterize", "grid_for_box", "Grains", "GrainsError", "read_grains",

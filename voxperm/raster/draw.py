@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._draw import carve, count_solid
+from ..geometry._quadrics import carve, count_solid
 from .grains import Grains, periodic_copies
 
 __all__ = ["Raster", "rasterize", "grid_for_box"]

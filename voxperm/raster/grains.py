@@ -35,8 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Grains", "GrainsError", "quat_to_matrix", "read_grains", "read_grain_csv",
-           "grains_from_packing_group", "bed_surface", "sample_box", "periodic_copies", "SPHERE", "ELLIPSOID", "CLUMP"]
+from ..geometry import bed_surface, quat_to_matrix
+
+__all__ = ["Grains", "GrainsError", "read_grains", "read_grain_csv",
+           "grains_from_packing_group", "sample_box", "periodic_copies", "SPHERE", "ELLIPSOID", "CLUMP"]
 
 SPHERE, ELLIPSOID, CLUMP = 0, 1, 2
 _KIND_NAMES = {SPHERE: "sphere", ELLIPSOID: "ellipsoid", CLUMP: "clump"}
@@ -45,22 +47,6 @@ _KIND_NAMES = {SPHERE: "sphere", ELLIPSOID: "ellipsoid", CLUMP: "clump"}
 class GrainsError(ValueError):
     """A grain list or packing cannot be rasterised as given (message names the fix)."""
 
-
-def quat_to_matrix(q):
-    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) = (w, x, y, z)."""
-    q = np.asarray(q, float)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    R = np.empty(q.shape[:-1] + (3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - w * z)
-    R[..., 0, 2] = 2 * (x * z + w * y)
-    R[..., 1, 0] = 2 * (x * y + w * z)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - w * x)
-    R[..., 2, 0] = 2 * (x * z - w * y)
-    R[..., 2, 1] = 2 * (y * z + w * x)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
 
 
 @dataclass
@@ -366,22 +352,6 @@ def periodic_copies(centres, extents, lo, hi, grains: Grains):
 
 
 # -- the sample: box, walls, free surface ----------------------------------------------
-def bed_surface(xyzr, lo, hi, column=None) -> float:
-    """Height of the free surface: the median over lateral columns (edge about
-    two mean diameters) of the highest grain top in each column."""
-    xyzr = np.asarray(xyzr, float)
-    if column is None:
-        column = 4.0 * float(np.mean(xyzr[:, 3]))
-    nx = max(1, int((hi[0] - lo[0]) / column))
-    ny = max(1, int((hi[1] - lo[1]) / column))
-    ix = np.clip(((xyzr[:, 0] - lo[0]) / (hi[0] - lo[0]) * nx).astype(int), 0, nx - 1)
-    iy = np.clip(((xyzr[:, 1] - lo[1]) / (hi[1] - lo[1]) * ny).astype(int), 0, ny - 1)
-    top = np.full(nx * ny, -np.inf)
-    np.maximum.at(top, ix * ny + iy, xyzr[:, 2] + xyzr[:, 3])
-    top = top[np.isfinite(top)]
-    return float(np.median(top)) if len(top) else float(lo[2])
-
-
 def sample_box(grains: Grains):
     """Where the sample is bounded: ``(lo, hi, faces)``.
 

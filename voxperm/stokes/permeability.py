@@ -18,13 +18,12 @@ the flow rates the gas test would measure.
 """
 from __future__ import annotations
 
-import resource
 import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .. import MILLIDARCY_M2
+from ..units import MILLIDARCY_M2, peak_memory_mb
 from ..io.images import ImageError, check_pore, parse_voxel_size
 from ..porespace import AXES, axis_index, flowing_fluid, percolating_fluid_periodic
 from .mac import _shift, assemble
@@ -98,11 +97,6 @@ class PermeabilityResult:
             a.update(a.pop("extra"))
             d["axes"][name] = a
         return d
-
-
-def peak_memory_mb() -> float:
-    """Peak resident memory of this process so far (MB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def _check_positive(value, name, fix):

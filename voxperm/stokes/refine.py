@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..io.images import check_pore, parse_voxel_size
+from ..units import MILLIDARCY_M2
 
 __all__ = ["upsample", "richardson", "RichardsonEstimate", "resolution_study", "refine_study"]
 
@@ -119,7 +120,7 @@ def resolution_study(images, axis="z", order: float | None = 1.0, ratio: float =
         estimates[name] = est
         r.extra.update({
             "k_extrapolated_m2": est.k_extrapolated,
-            "k_extrapolated_mD": est.k_extrapolated / 9.869233e-16,
+            "k_extrapolated_mD": est.k_extrapolated / MILLIDARCY_M2,
             "error_estimate": est.error_estimate,
             "richardson_order": est.order,
             "richardson_order_observed": est.order_observed,

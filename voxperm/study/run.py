@@ -194,7 +194,7 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
     from ..dem.compaction import CompactionConfig, compact
     from ..dem.pluviation import pluviate
     from ..dem.config import with_later_defaults
-    from ..io.packing import read_packing, write_packing
+    from ..dem.packing import read_packing, write_packing
     from .report import analyse, write_report
 
     out = Path(out_dir)

@@ -13,18 +13,17 @@ include the other method's; the image is passed to it as an array.
 from __future__ import annotations
 
 import multiprocessing as mp
-import resource
 import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..io.images import check_pore, parse_voxel_size
-from .network import DEFAULT_MODEL
+from .io.images import check_pore, parse_voxel_size
+from .pnm.network import DEFAULT_MODEL
+from .units import MILLIDARCY_M2, peak_memory_mb
 
 __all__ = ["Comparison", "MethodRow", "compare"]
 
-MD = 9.869233e-16
 
 
 @dataclass
@@ -56,7 +55,7 @@ class Comparison:
 
     def to_dict(self) -> dict:
         return dict(axis=self.axis, reference=self.reference, k_reference_m2=self.k_reference_m2,
-                    k_reference_mD=self.k_reference_m2 / MD, ratio_pnm_fd=self.ratio_pnm_fd,
+                    k_reference_mD=self.k_reference_m2 / MILLIDARCY_M2, ratio_pnm_fd=self.ratio_pnm_fd,
                     shape=list(self.shape), voxel_size_m=list(self.voxel_size_m),
                     porosity=self.porosity, rows=[asdict(r) for r in self.rows])
 
@@ -71,12 +70,8 @@ class Comparison:
         return "\n".join(lines)
 
 
-def _peak_mb():
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
 def _run_fd(pore, vs, axis, refine, kw):
-    from ..stokes import permeability, refine_study
+    from .stokes import permeability, refine_study
 
     t = time.perf_counter()
     if refine and refine > 1:
@@ -93,18 +88,18 @@ def _run_fd(pore, vs, axis, refine, kw):
         out = dict(levels=[dict(k_m2=r.k_m2, seconds=r.seconds, iterations=r.iterations,
                                 relative_residual=r.relative_residual, dofs=r.dofs)])
     out["seconds"] = time.perf_counter() - t
-    out["peak_memory_mb"] = _peak_mb()
+    out["peak_memory_mb"] = peak_memory_mb()
     return out
 
 
 def _run_pnm(pore, vs, axis, kw):
-    from .network import pnm_permeability
+    from .pnm.network import pnm_permeability
 
     t = time.perf_counter()
     r = pnm_permeability(pore, vs, axis=axis, **kw).axes[axis]
     d = asdict(r)
     d["seconds_total"] = time.perf_counter() - t
-    d["peak_memory_mb"] = _peak_mb()
+    d["peak_memory_mb"] = peak_memory_mb()
     return d
 
 
@@ -164,14 +159,14 @@ def compare(pore, voxel_size, axis: str = "z", refine: int = 0, *, isolate: bool
     lv = fd["levels"]
     for i, level in enumerate(lv):
         name = "FD (MAC)" if len(lv) == 1 else f"FD (MAC) x{2 ** i} voxels"
-        rows.append(MethodRow(name, level["k_m2"], level["k_m2"] / MD,
+        rows.append(MethodRow(name, level["k_m2"], level["k_m2"] / MILLIDARCY_M2,
                               level["seconds"], fd["peak_memory_mb"] if i == len(lv) - 1 else float("nan"),
                               details=level))
     ref_name, k_ref = "FD (MAC)", lv[0]["k_m2"]
     if "k_extrapolated_m2" in fd:
         k_ref = fd["k_extrapolated_m2"]
         ref_name = "FD extrapolated"
-        rows.append(MethodRow("FD extrapolated", k_ref, k_ref / MD, fd["seconds"], fd["peak_memory_mb"],
+        rows.append(MethodRow("FD extrapolated", k_ref, k_ref / MILLIDARCY_M2, fd["seconds"], fd["peak_memory_mb"],
                               details=dict(error_estimate=fd["error_estimate"], order=fd["order"])))
     model = (pnm_kw or {}).get("model", DEFAULT_MODEL)
     rows.append(MethodRow(f"PNM (snow2, {model})",

@@ -1,0 +1,90 @@
+"""The package's import structure: layers that run one way, no cycles, and a
+light ``import voxperm``.
+
+The layers themselves are declared once, in ``[tool.importlinter]`` of
+pyproject.toml; ``lint-imports`` (run by CI) and the first test here check
+them.  grimp (import-linter's graph) sees function-local imports too, so a
+cycle hidden inside a function fails as well.
+"""
+import subprocess
+import sys
+from pathlib import Path
+
+import grimp
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_import_contract_is_kept():
+    exe = Path(sys.executable).with_name("lint-imports")
+    r = subprocess.run([str(exe), "--no-cache"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
+    assert "1 kept, 0 broken" in r.stdout
+
+
+def _cycles(graph, modules):
+    """Strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+    counter = [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in graph.find_modules_directly_imported_by(v):
+            if w not in modules:
+                continue
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    sys.setrecursionlimit(10_000)
+    for m in sorted(modules):
+        if m not in index:
+            visit(m)
+    return out
+
+
+def test_no_import_cycles_between_modules():
+    graph = grimp.build_graph("voxperm", cache_dir=None)
+    # a package's __init__ re-exports its children: an edge parent -> child is
+    # not a dependency of the parent's code, so packages are left out
+    modules = {m for m in graph.modules
+               if not (ROOT / (m.replace(".", "/")) / "__init__.py").is_file()}
+    assert _cycles(graph, modules) == []
+
+
+def test_cycle_finder_finds_a_cycle():
+    """The check above can fail: a graph with a -> b -> c -> a has one cycle."""
+    g = grimp.ImportGraph()
+    for m in "abcd":
+        g.add_module(m)
+    g.add_import(importer="a", imported="b")
+    g.add_import(importer="b", imported="c")
+    g.add_import(importer="c", imported="a")
+    g.add_import(importer="d", imported="a")
+    assert _cycles(g, set("abcd")) == [["a", "b", "c"]]
+
+
+@pytest.mark.parametrize("code", ["import voxperm", "import voxperm.cli",
+                                  "import voxperm; voxperm.permeability; voxperm.run_study"])
+def test_plain_import_loads_no_plotting_or_cluster_stack(code):
+    probe = (code + "\nimport sys\nheavy = [m for m in ('matplotlib', 'pyvista', 'dask', "
+             "'distributed', 'porespy', 'openpnm') if m in sys.modules]\nprint(','.join(heavy))")
+    r = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True,
+                       check=True)
+    assert r.stdout.strip() == ""
