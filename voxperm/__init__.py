@@ -30,7 +30,7 @@ from .io import ImageError, VoxelImage, read_image, write_image
 from .io.packing import PackingError
 from .pipeline import PackingStudy, solve_packing
 from .pnm import PNMResult, pnm_permeability
-from .raster import Grains, GrainsError, Raster, read_grains, rasterize
+from .raster import Grains, GrainsError, Raster, rasterize, read_grains
 from .stokes import AxisResult, ConvergenceError, PermeabilityResult, permeability
 from .study import StudyConfig, load_study, run_study
 from .units import MILLIDARCY_M2

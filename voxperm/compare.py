@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .errors import InputError, NumericalError
 from .io.images import check_pore, parse_voxel_size
 from .pnm.network import DEFAULT_MODEL
 from .units import MILLIDARCY_M2, peak_memory_mb
@@ -107,7 +108,10 @@ def _child(conn, fn, args):
     try:
         conn.send(("ok", fn(*args)))
     except BaseException as e:  # sent back and re-raised in the parent
-        conn.send(("error", f"{e.__class__.__name__}: {e}"))
+        try:
+            conn.send(("error", e))
+        except Exception:             # an exception that does not pickle: its text
+            conn.send(("error", NumericalError(f"{e.__class__.__name__}: {e}")))
     finally:
         conn.close()
 
@@ -124,10 +128,10 @@ def _call(fn, args, isolate):
         status, value = parent.recv()
     except EOFError:
         p.join()
-        raise RuntimeError(f"{fn.__name__} died (exit code {p.exitcode}); out of memory?") from None
+        raise NumericalError(f"{fn.__name__} died (exit code {p.exitcode}); out of memory?") from None
     p.join()
     if status == "error":
-        raise RuntimeError(value)
+        raise value
     return value
 
 
@@ -152,7 +156,7 @@ def compare(pore, voxel_size, axis: str = "z", refine: int = 0, *, isolate: bool
     vs = parse_voxel_size(voxel_size)
     axis = str(axis)
     if axis not in ("x", "y", "z"):
-        raise ValueError(f"unknown axis {axis!r}: use x, y or z")
+        raise InputError(f"unknown axis {axis!r}: use x, y or z")
     fd = _call(_run_fd, (pore, vs, axis, refine, dict(fd_kw or {})), isolate)
     pnm = _call(_run_pnm, (pore, vs, axis, dict(pnm_kw or {})), isolate)
     rows = []

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import InputError
 from .geometry import spheres_to_image
 
 __all__ = ["sc_sphere_array", "sc_radius", "random_sphere_pack"]
@@ -18,7 +19,7 @@ def sc_radius(solid_fraction: float) -> float:
     if np.pi / 6 < c <= np.pi / 6 + 1e-4:  # tabulated 0.5236 = touching spheres
         c = np.pi / 6
     if not 0 < c <= np.pi / 6:
-        raise ValueError(f"SC solid fraction must be in (0, pi/6], got {c}")
+        raise InputError(f"SC solid fraction must be in (0, pi/6], got {c}")
     return (3 * c / (4 * np.pi)) ** (1 / 3)
 
 
@@ -54,7 +55,7 @@ def random_sphere_pack(shape, diameter: float, solid_fraction: float = 0.60, see
     r = diameter / 2.0
     n = int(round(solid_fraction * box.prod() / (np.pi / 6 * diameter**3)))
     if n < 1:
-        raise ValueError("box too small for one sphere")
+        raise InputError("box too small for one sphere")
     rng = np.random.default_rng(seed)
     pos = rng.random((n, 3)) * box
     relax_overlaps(pos, r, box, iterations, tol)

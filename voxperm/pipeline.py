@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
 from .raster.grains import Grains, read_grains
 from .raster.sample import PackingImage, image_packing
 from .units import MILLIDARCY_M2
@@ -67,7 +68,7 @@ def solve_packing(source, voxel_size=None, *, voxels_per_diameter=None, levels: 
     from .stokes.refine import resolution_study
 
     if levels < 1:
-        raise ValueError(f"levels must be >= 1, got {levels}")
+        raise InputError(f"levels must be >= 1, got {levels}")
     grains = source if isinstance(source, Grains) else read_grains(source, stage=stage, draw=draw,
                                                                    scale=scale)
     first = image_packing(grains, voxel_size=voxel_size, voxels_per_diameter=voxels_per_diameter,

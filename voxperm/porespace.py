@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from .errors import InputError
+
 __all__ = [
     "AXES",
     "axis_index",
@@ -47,7 +49,7 @@ def axis_index(axis) -> int:
         return int(axis)
     if isinstance(axis, str) and axis.lower() in AXES:
         return AXES.index(axis.lower())
-    raise ValueError(f"unknown axis {axis!r}: use one of 'x', 'y', 'z' (array axes 0, 1, 2)")
+    raise InputError(f"unknown axis {axis!r}: use one of 'x', 'y', 'z' (array axes 0, 1, 2)")
 
 
 def flowing_fluid(pore: np.ndarray, axis) -> np.ndarray:
@@ -168,7 +170,7 @@ def summarize(pore: np.ndarray, axis, bc: str = "walls") -> PoreSpaceSummary:
     elif bc == "periodic":
         conn = percolating_fluid_periodic(pore, a)
     else:
-        raise ValueError(f"unknown boundary condition {bc!r}: use 'walls' or 'periodic'")
+        raise InputError(f"unknown boundary condition {bc!r}: use 'walls' or 'periodic'")
     n = pore.size
     c = int(conn.sum())
     return PoreSpaceSummary(AXES[a], float(pore.sum()) / n, c / n, c > 0)

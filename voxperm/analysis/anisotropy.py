@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from .fit import piecewise_linear_fit
 
 __all__ = ["stage_anisotropy", "relative_decrease", "anisotropy_fit"]
@@ -21,7 +22,7 @@ def stage_anisotropy(k_mD: dict) -> dict:
     """
     missing = [a for a in "xyz" if a not in k_mD]
     if missing:
-        raise ValueError(f"permeability along {', '.join(missing)} is missing: solve all three axes")
+        raise InputError(f"permeability along {', '.join(missing)} is missing: solve all three axes")
     kh = 0.5 * (float(k_mD["x"]) + float(k_mD["y"]))
     kv = float(k_mD["z"])
     ai = kv / kh if kh > 0 else float("nan")

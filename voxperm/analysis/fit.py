@@ -19,6 +19,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["Segment", "PiecewiseFit", "line_fit", "piecewise_linear_fit"]
 
 
@@ -72,7 +74,7 @@ def line_fit(x, y) -> Segment:
     x = np.asarray(x, float)
     y = np.asarray(y, float)
     if len(x) < 2 or np.ptp(x) == 0:
-        raise ValueError("a line needs at least two distinct x values")
+        raise InputError("a line needs at least two distinct x values")
     A = np.column_stack([x, np.ones_like(x)])
     (m, c), *_ = np.linalg.lstsq(A, y, rcond=None)
     res = y - (m * x + c)
@@ -127,9 +129,9 @@ def piecewise_linear_fit(x, y, min_points: int = 3, force_break: bool = False,
     x = np.asarray(x, float)
     y = np.asarray(y, float)
     if x.shape != y.shape or x.ndim != 1:
-        raise ValueError("x and y must be 1D arrays of the same length")
+        raise InputError("x and y must be 1D arrays of the same length")
     if not (np.isfinite(x).all() and np.isfinite(y).all()):
-        raise ValueError("x and y must be finite (drop stages without a permeability)")
+        raise InputError("x and y must be finite (drop stages without a permeability)")
     order = np.argsort(x, kind="stable")
     x, y = x[order], y[order]
     n = len(x)

@@ -12,9 +12,9 @@ from . import _cache
 
 _cache.register()     # before any kernel module is compiled (see _cache)
 
-from .particles import Assembly, Material
-from .shapes import Shape, clump_from_pebbles, ellipsoid_clump, read_pebble_file, sphere
-from .simulation import BlowUpError, Fluid, Settings, Simulation, Walls
+from .particles import Assembly, Material  # noqa: E402  (after _cache.register)
+from .shapes import Shape, clump_from_pebbles, ellipsoid_clump, read_pebble_file, sphere  # noqa: E402
+from .simulation import BlowUpError, Fluid, Settings, Simulation, Walls  # noqa: E402
 
 __all__ = ["Assembly", "Material", "Shape", "sphere", "ellipsoid_clump", "clump_from_pebbles",
            "read_pebble_file", "Simulation", "Settings", "Fluid", "Walls", "BlowUpError"]

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ..errors import InputError
 from ._neighbors import _cell_of
 
 
@@ -122,5 +123,6 @@ def rsa_clumps(order, brad, ext, start, woff, prad, lo, hi, periodic, seed,
             if t % grow_after == grow_after - 1:
                 top += 0.05 * (top - lo[2]) + brad[i]   # crowded: grow the zone
         if not placed:
-            raise RuntimeError("could not place a grain in the release zone")
+            raise InputError("could not place a grain in the release zone: raise release_fraction "
+                             "or lower n_particles")
     return pos, top

@@ -32,6 +32,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
+from ..errors import InputError
 from .fabric import fabric_summary, love_weber_stress
 from .measure import cell_spheres, interior_box, porosity_in_box, porosity_profile
 from .servo import add_top_wall, set_servo, wall_area
@@ -64,11 +65,11 @@ class CompactionConfig:
     def __post_init__(self):
         s = np.asarray(self.stresses_mpa, float)
         if len(s) == 0 or np.any(s < 0) or np.any(np.diff(s) <= 0):
-            raise ValueError("stresses must be non-negative and increasing, e.g. 0:16:1")
+            raise InputError("stresses must be non-negative and increasing, e.g. 0:16:1")
         if self.lateral not in ("fixed", "servo"):
-            raise ValueError("lateral must be 'fixed' (oedometric) or 'servo' (isotropic)")
+            raise InputError("lateral must be 'fixed' (oedometric) or 'servo' (isotropic)")
         if not 0 < self.tolerance < 1:
-            raise ValueError("tolerance must be in (0, 1)")
+            raise InputError("tolerance must be in (0, 1)")
 
     def to_dict(self):
         d = asdict(self)
@@ -91,7 +92,7 @@ def parse_stresses(text: str):
             return tuple(float(a + i * st) for i in range(n))
         return tuple(float(x) for x in text.split(","))
     except ValueError:
-        raise ValueError(f"cannot read stresses {text!r}: use start:stop:step (MPa) or a list "
+        raise InputError(f"cannot read stresses {text!r}: use start:stop:step (MPa) or a list "
                          "like 0,1,2") from None
 
 
@@ -309,14 +310,14 @@ def _finished_stages(path, cfg):
         return []
     with h5py.File(path, "r") as f:
         if f.attrs.get("format") != "voxperm-stages":
-            raise ValueError(f"{path}: not a voxperm stage file; choose another --out")
+            raise InputError(f"{path}: not a voxperm stage file; choose another --out")
         old = json.loads(f.attrs.get("compaction", "{}"))
         mine = cfg.to_dict()
         defaults = CompactionConfig().to_dict()   # options added later count as their default
         keep = lambda d: {k: v for k, v in {**defaults, **d}.items()  # noqa: E731
                           if k not in ("stresses_mpa", "max_steps_per_stage")}
         if keep(old) != keep(mine):
-            raise ValueError(f"{path}: made with other compaction options; use the same options "
+            raise InputError(f"{path}: made with other compaction options; use the same options "
                              "or another --out")
         if "stages" not in f:
             return []

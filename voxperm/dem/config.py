@@ -58,6 +58,7 @@ import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from ..errors import InputError
 from .particles import Material
 from .sampling import Distribution, GrainClass
 from .simulation import Fluid
@@ -71,7 +72,7 @@ __all__ = ["PackConfig", "load_config", "parse_config", "DEFAULT_TOML", "ConfigE
            "with_later_defaults"]
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A configuration file or override is invalid."""
 
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..geometry import bed_surface, periodic_images, spheres_to_image, wrap_into_cell
 
 __all__ = ["interior_box", "porosity_in_box", "porosity_profile", "cell_spheres", "BedMeasure",
@@ -29,7 +30,7 @@ def interior_box(lo, hi, surface, margin, periodic=(False, False, False)):
     blo[2] = lo[2] + margin
     bhi[2] = surface - margin
     if np.any(bhi <= blo):
-        raise ValueError(f"the bed is too small for a {margin:.3g} m margin from walls and surface")
+        raise InputError(f"the bed is too small for a {margin:.3g} m margin from walls and surface")
     return blo, bhi
 
 

@@ -17,8 +17,16 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry import matrix_to_quat
-from ..io.packing import (BODY_FIELDS, WALL_FIELDS, PackingArrays, PackingError, open_packing_group,
-                          read_table, write_packing_file, write_table)
+from ..io.packing import (
+    BODY_FIELDS,
+    WALL_FIELDS,
+    PackingArrays,
+    PackingError,
+    open_packing_group,
+    read_table,
+    write_packing_file,
+    write_table,
+)
 from ..io.packing import read_packing_group as _read_arrays
 from ..io.packing import write_packing_group as _write_arrays
 from .config import with_later_defaults

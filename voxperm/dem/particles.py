@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InputError
 from ..geometry import quat_multiply, quat_to_matrix
 
 __all__ = ["Material", "Assembly", "random_quaternions", "flat_quaternions", "spatial_order"]
@@ -45,17 +46,17 @@ class Material:
 
     def __post_init__(self):
         if not self.density > 0:
-            raise ValueError(f"material density must be positive, got {self.density}")
+            raise InputError(f"material density must be positive, got {self.density}")
         if self.kn is None and self.youngs_modulus is None:
-            raise ValueError("material needs kn (N/m) or youngs_modulus (Pa)")
+            raise InputError("material needs kn (N/m) or youngs_modulus (Pa)")
         if self.kn is not None and not self.kn > 0:
-            raise ValueError(f"kn must be positive, got {self.kn}")
+            raise InputError(f"kn must be positive, got {self.kn}")
         if self.youngs_modulus is not None and not self.youngs_modulus > 0:
-            raise ValueError(f"youngs_modulus must be positive, got {self.youngs_modulus}")
+            raise InputError(f"youngs_modulus must be positive, got {self.youngs_modulus}")
         if not 0.0 <= self.restitution <= 1.0:
-            raise ValueError(f"restitution must be in [0, 1], got {self.restitution}")
+            raise InputError(f"restitution must be in [0, 1], got {self.restitution}")
         if self.friction < 0 or self.rolling_friction < 0 or self.stiffness_ratio < 0:
-            raise ValueError("friction, rolling_friction and stiffness_ratio must be >= 0")
+            raise InputError("friction, rolling_friction and stiffness_ratio must be >= 0")
 
     def normal_stiffness(self, radius):
         r = np.asarray(radius, float)
@@ -178,7 +179,7 @@ class Assembly:
             quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
         if materials is None:
             if material is None:
-                raise ValueError("give a material")
+                raise InputError("give a material")
             materials = [material] * n
         counts = np.array([s.n_pebbles for s in shapes], np.int64)
         start = np.zeros(n + 1, np.int64)

@@ -1,5 +1,8 @@
 """Figures of DEM results (matplotlib, the ``viz`` extra; imported only here)."""
+
 from __future__ import annotations
+
+from ..errors import InputError
 
 __all__ = ["plot_stages"]
 
@@ -11,7 +14,7 @@ def plot_stages(records, path):
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise ValueError("plotting needs matplotlib: pip install -e '.[viz]'") from None
+        raise InputError("plotting needs matplotlib: pip install -e '.[viz]'") from None
     s = [r["stress_mpa"] for r in records]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
     names = sorted({k for r in records for k in r.get("mean_inclination_deg", {})})

@@ -23,9 +23,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InputError
+from ..geometry import quat_to_matrix
 from .config import PackConfig
 from .measure import measure_bed, terminal_velocity
-from ..geometry import quat_to_matrix
 from .particles import Assembly, flat_quaternions, random_quaternions, spatial_order
 from .sampling import sample_grains
 from .simulation import Settings, Simulation, Walls
@@ -91,7 +92,8 @@ def _rsa(radii, lo, hi, periodic, rng, max_tries=2000):
             if tries % 200 == 199:
                 hi[2] += 0.05 * (hi[2] - lo[2]) + r      # crowded: grow the zone
         else:  # pragma: no cover - the zone grows, so this is not reached
-            raise RuntimeError("could not place the grains in the release zone")
+            raise InputError("could not place the grains in the release zone: raise release_fraction "
+                             "or lower n_particles")
     return pos, hi[2]
 
 
@@ -151,7 +153,7 @@ def release_assembly(cfg: PackConfig, rng=None):
     rb = np.array([s.bounding_radius for s in shapes])
     lx, ly = cfg.box_size
     if not cfg.periodic and 2 * rb.max() > min(lx, ly):
-        raise ValueError(f"the largest grain ({2 * rb.max():.3g} m across) does not fit the box "
+        raise InputError(f"the largest grain ({2 * rb.max():.3g} m across) does not fit the box "
                          f"({lx:.3g} x {ly:.3g} m)")
     z0 = cfg.release_height
     if cfg.placement == "pebbles":
@@ -267,6 +269,24 @@ def pack_stats(sim: Simulation, cfg: PackConfig | None = None, seconds=None, ste
         stats["stokes_number"] = float(np.max(tau * v / d))
         stats["terminal_velocity_m_s"] = float(np.mean(v))
     return stats
+
+
+def packing_stats(pk) -> dict:
+    """:func:`pack_stats` of a stored packing (counts, bed porosity, coordination).
+
+    Parameters
+    ----------
+    pk : Packing
+        As read by :func:`voxperm.dem.packing.read_packing`.
+
+    Returns
+    -------
+    dict
+        The keys of :func:`pack_stats` without a run's cost.
+    """
+    sim = Simulation(pk.assembly, pk.walls, lo=pk.lo, hi=pk.hi, periodic=pk.periodic,
+                     settings=Settings())
+    return pack_stats(sim)
 
 
 def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bool = False,

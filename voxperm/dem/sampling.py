@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from .shapes import Shape, ellipsoid_clump, read_pebble_file, sphere
 
 __all__ = ["Distribution", "GrainClass", "sample_grains", "class_counts"]
@@ -46,13 +47,13 @@ class Distribution:
         if isinstance(spec, (int, float)):
             return cls("fixed", value=float(spec))
         if not isinstance(spec, dict):
-            raise ValueError(f"{what}: expected a number or a table with 'distribution', got {spec!r}")
+            raise InputError(f"{what}: expected a number or a table with 'distribution', got {spec!r}")
         d = dict(spec)
         kind = d.pop("distribution", d.pop("kind", "fixed"))
         allowed = {"value", "min", "max", "mean", "std", "median", "sigma"}
         bad = set(d) - allowed
         if bad:
-            raise ValueError(f"{what}: unknown keys {sorted(bad)}; allowed: {sorted(allowed)}")
+            raise InputError(f"{what}: unknown keys {sorted(bad)}; allowed: {sorted(allowed)}")
         out = cls(kind, **{k: float(v) for k, v in d.items()})
         out.check(what)
         return out
@@ -61,12 +62,12 @@ class Distribution:
         need = {"fixed": ("value",), "uniform": ("min", "max"), "normal": ("mean", "std"),
                 "lognormal": ("median", "sigma")}
         if self.kind not in need:
-            raise ValueError(f"{what}: distribution must be one of {sorted(need)}, got {self.kind!r}")
+            raise InputError(f"{what}: distribution must be one of {sorted(need)}, got {self.kind!r}")
         miss = [k for k in need[self.kind] if getattr(self, k) is None]
         if miss:
-            raise ValueError(f"{what}: {self.kind} distribution needs {', '.join(miss)}")
+            raise InputError(f"{what}: {self.kind} distribution needs {', '.join(miss)}")
         if self.min is not None and self.max is not None and self.min > self.max:
-            raise ValueError(f"{what}: min > max")
+            raise InputError(f"{what}: min > max")
 
     def sample(self, rng, n):
         if self.kind == "fixed":
@@ -89,7 +90,7 @@ class Distribution:
             todo = todo[~ok]
             if len(todo) == 0:
                 return out
-        raise ValueError("truncation bounds reject nearly every draw; widen min/max")
+        raise InputError("truncation bounds reject nearly every draw; widen min/max")
 
     def to_dict(self):
         return {k: v for k, v in (("distribution", self.kind), ("value", self.value),
@@ -129,16 +130,16 @@ class GrainClass:
 
     def __post_init__(self):
         if self.shape not in ("sphere", "ellipsoid", "template"):
-            raise ValueError(f"class {self.name!r}: shape must be sphere, ellipsoid or template")
+            raise InputError(f"class {self.name!r}: shape must be sphere, ellipsoid or template")
         if self.shape == "template" and not self.template:
-            raise ValueError(f"class {self.name!r}: shape 'template' needs a template file")
+            raise InputError(f"class {self.name!r}: shape 'template' needs a template file")
         if not self.fraction >= 0:
-            raise ValueError(f"class {self.name!r}: fraction must be >= 0")
+            raise InputError(f"class {self.name!r}: fraction must be >= 0")
         if self.orientation not in (None, "random", "flat"):
-            raise ValueError(f"class {self.name!r}: orientation must be 'random' or 'flat', "
+            raise InputError(f"class {self.name!r}: orientation must be 'random' or 'flat', "
                              f"got {self.orientation!r}")
         if self.max_tilt_deg is not None and not 0.0 <= self.max_tilt_deg <= 90.0:
-            raise ValueError(f"class {self.name!r}: max_tilt_deg must be within 0..90 degrees")
+            raise InputError(f"class {self.name!r}: max_tilt_deg must be within 0..90 degrees")
 
     def to_dict(self):
         d = dict(name=self.name, fraction=self.fraction, shape=self.shape,
@@ -158,7 +159,7 @@ def class_counts(fractions, n):
     """Integer counts with the given number fractions (largest remainder)."""
     f = np.asarray(fractions, float)
     if f.sum() <= 0:
-        raise ValueError("class fractions sum to zero")
+        raise InputError("class fractions sum to zero")
     f = f / f.sum() * n
     c = np.floor(f).astype(int)
     rem = n - c.sum()
@@ -185,7 +186,7 @@ def sample_grains(classes, n, rng, resolution: int = 48, base_dir=None):
             continue
         d = gc.size.sample(rng, len(sel))
         if np.any(~(d > 0)):
-            raise ValueError(f"class {gc.name!r}: size distribution gives non-positive diameters")
+            raise InputError(f"class {gc.name!r}: size distribution gives non-positive diameters")
         if gc.shape == "sphere":
             for i, di in zip(sel, d):
                 shapes[i] = sphere(0.5 * di)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from ._stepper import SERVO_AREA, SERVO_GAIN, SERVO_ON, SERVO_TARGET, SERVO_VMAX
 
 __all__ = ["set_servo", "wall_area", "wall_stress", "add_top_wall"]
@@ -33,7 +34,7 @@ def set_servo(sim, wall, target_pa, alpha=0.5, vmax=None, on=True):
     """
     w = sim.walls.index(wall) if isinstance(wall, str) else int(wall)
     if not target_pa >= 0:
-        raise ValueError(f"target stress must be >= 0, got {target_pa}")
+        raise InputError(f"target stress must be >= 0, got {target_pa}")
     if vmax is None:
         vmax = 1e-4 * float(np.mean(sim.prad)) / sim.dt
     S = sim.walls.servo
@@ -59,7 +60,7 @@ def add_top_wall(walls, z, name="z+"):
     """A copy of ``walls`` with a horizontal wall at height ``z`` facing down."""
     from .simulation import Walls
     if name in walls.names:
-        raise ValueError(f"there is already a wall {name!r}")
+        raise InputError(f"there is already a wall {name!r}")
     return Walls(np.vstack([walls.point, [[0.0, 0.0, z]]]), np.vstack([walls.normal, [[0, 0, -1.0]]]),
                  np.vstack([walls.velocity, np.zeros((1, 3))]), np.append(walls.kn, 0.0),
                  np.append(walls.friction, -1.0), names=list(walls.names) + [name],

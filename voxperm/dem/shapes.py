@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
+from ..errors import InputError
 from ._mass import union_moments
 
 __all__ = ["Shape", "sphere", "ellipsoid_clump", "clump_from_pebbles", "read_pebble_file",
@@ -74,7 +75,7 @@ def sphere(radius: float) -> Shape:
     """A single sphere (exact mass properties)."""
     r = float(radius)
     if not r > 0:
-        raise ValueError(f"sphere radius must be positive, got {radius}")
+        raise InputError(f"sphere radius must be positive, got {radius}")
     v = 4.0 / 3.0 * np.pi * r ** 3
     i = 0.4 * v * r * r
     return Shape(np.zeros((1, 3)), np.array([r]), v, np.array([i, i, i]),
@@ -144,11 +145,11 @@ def ellipsoid_clump(a: float, b: float, c: float, n_pebbles: int = 20,
     """
     a, b, c = sorted((float(a), float(b), float(c)), reverse=True)
     if not c > 0:
-        raise ValueError(f"ellipsoid semi-axes must be positive, got {(a, b, c)}")
+        raise InputError(f"ellipsoid semi-axes must be positive, got {(a, b, c)}")
     if n_pebbles < 1:
-        raise ValueError("n_pebbles must be >= 1")
+        raise InputError("n_pebbles must be >= 1")
     if fit not in ("volume", "inscribed"):
-        raise ValueError(f"fit must be 'volume' or 'inscribed', got {fit!r}")
+        raise InputError(f"fit must be 'volume' or 'inscribed', got {fit!r}")
     if np.isclose(a, c, rtol=1e-9):
         return sphere(a)
     unit = _unit_clump(round(b / a, 6), round(c / a, 6), int(n_pebbles), int(resolution), fit)
@@ -199,7 +200,7 @@ def mass_properties(offsets, radii, resolution: int = 48):
     shape = np.maximum(1, np.ceil((hi - lo) / h).astype(np.int64))
     cnt, s1, s2 = union_moments(offsets, radii, lo, h, shape)
     if cnt == 0:
-        raise ValueError("pebble union is empty at this resolution; raise resolution")
+        raise InputError("pebble union is empty at this resolution; raise resolution")
     dv = h ** 3
     vol = cnt * dv
     com = s1 / cnt
@@ -244,9 +245,9 @@ def clump_from_pebbles(xyzr, resolution: int = 64) -> Shape:
     """
     arr = np.asarray(xyzr, float)
     if arr.ndim != 2 or arr.shape[1] != 4 or len(arr) == 0:
-        raise ValueError(f"pebble list must have rows x, y, z, r; got shape {arr.shape}")
+        raise InputError(f"pebble list must have rows x, y, z, r; got shape {arr.shape}")
     if not np.all(np.isfinite(arr)) or np.any(arr[:, 3] <= 0):
-        raise ValueError("pebble list has non-finite values or non-positive radii")
+        raise InputError("pebble list has non-finite values or non-positive radii")
     if len(arr) == 1:
         return sphere(arr[0, 3])
     return _from_pebbles(arr[:, :3], arr[:, 3], resolution)
@@ -266,10 +267,10 @@ def read_pebble_file(path, scale: float = 1.0, resolution: int = 64) -> Shape:
             rows.append([float(p) for p in parts])
         except ValueError:
             if rows:
-                raise ValueError(f"{path}: cannot parse line {line!r}; expected x, y, z, r")
+                raise InputError(f"{path}: cannot parse line {line!r}; expected x, y, z, r")
             continue   # header
     if not rows or any(len(r) != 4 for r in rows):
-        raise ValueError(f"{path}: expected rows of four numbers x, y, z, r")
+        raise InputError(f"{path}: expected rows of four numbers x, y, z, r")
     return clump_from_pebbles(np.array(rows) * float(scale), resolution)
 
 

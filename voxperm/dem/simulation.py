@@ -13,17 +13,18 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..errors import InputError, NumericalError
+from ..geometry import quat_to_matrix
 from . import _stepper
 from ._contact import damping_ratio, pair_constants
 from ._forces import HIST
-from ..geometry import quat_to_matrix
 from .particles import Assembly
 from .timestep import critical_time_step
 
 __all__ = ["Fluid", "Walls", "Settings", "Simulation", "BlowUpError"]
 
 
-class BlowUpError(RuntimeError):
+class BlowUpError(NumericalError):
     """The integration became unstable (overlap, non-finite values, energy)."""
 
 
@@ -36,7 +37,7 @@ class Fluid:
 
     def __post_init__(self):
         if not self.density >= 0 or not self.viscosity > 0:
-            raise ValueError("fluid density must be >= 0 and viscosity > 0")
+            raise InputError("fluid density must be >= 0 and viscosity > 0")
 
 
 @dataclass
@@ -149,15 +150,15 @@ class Settings:
 
     def __post_init__(self):
         if not self.density_scaling >= 1.0:
-            raise ValueError("density_scaling must be >= 1")
+            raise InputError("density_scaling must be >= 1")
         if not 0.0 < self.safety <= 1.5:
-            raise ValueError("safety must be in (0, 1.5]")
+            raise InputError("safety must be in (0, 1.5]")
         if not 0.0 <= self.local_damping < 1.0:
-            raise ValueError("local_damping must be in [0, 1)")
+            raise InputError("local_damping must be in [0, 1)")
         if self.dt is not None and not self.dt > 0:
-            raise ValueError("dt must be positive")
+            raise InputError("dt must be positive")
         if not self.skin > 0:
-            raise ValueError("skin must be positive")
+            raise InputError("skin must be positive")
 
     def to_dict(self):
         d = asdict(self)
@@ -186,12 +187,12 @@ class Simulation:
         asm = assembly
         n = asm.n_bodies
         if n == 0:
-            raise ValueError("the assembly has no bodies")
+            raise InputError("the assembly has no bodies")
         pp = asm.pebble_positions()
         self.lo = np.asarray(lo if lo is not None else pp.min(0), float).copy()
         self.hi = np.asarray(hi if hi is not None else pp.max(0), float).copy()
         if self.periodic.any() and (lo is None or hi is None):
-            raise ValueError("periodic axes need the box corners lo and hi")
+            raise InputError("periodic axes need the box corners lo and hi")
         S = self.settings.density_scaling
         self._asm = asm
         self.class_names = list(asm.class_names)
@@ -238,7 +239,7 @@ class Simulation:
         box = self.hi - self.lo
         for a in range(3):
             if self.periodic[a] and box[a] < 3.0 * self.cell:
-                raise ValueError(f"periodic box along {'xyz'[a]} ({box[a]:.3g} m) must be at least "
+                raise InputError(f"periodic box along {'xyz'[a]} ({box[a]:.3g} m) must be at least "
                                  f"3 neighbour cells ({3 * self.cell:.3g} m): enlarge the box")
         self.t = 0.0
         self.step = 0

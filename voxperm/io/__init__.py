@@ -1,7 +1,9 @@
-"""Image input/output: HDF5, NumPy, TIFF stacks and raw files (see :mod:`voxperm.io.images`)."""
+"""Reading and writing arrays and tables: images (HDF5, NumPy, TIFF stacks, raw
+files; :mod:`.images`), packings as plain arrays and CSV tables (:mod:`.packing`),
+velocity and pressure fields (:mod:`.fields`), JSON results."""
 from .fields import write_fields
-from .images import (ImageError, VoxelImage, atomic_path, check_pore, parse_voxel_size,
-                     read_image, to_pore, write_image)
+from .images import (ImageError, VoxelImage, atomic_path, check_pore, parse_voxel_size, read_image,
+                     to_pore, write_image, write_json)
 
 __all__ = ["ImageError", "VoxelImage", "atomic_path", "check_pore", "parse_voxel_size",
-           "read_image", "to_pore", "write_image", "write_fields"]
+           "read_image", "to_pore", "write_image", "write_json", "write_fields"]

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from .images import atomic_path
 
 __all__ = ["write_fields", "write_image_vti", "write_network_vtp"]
@@ -103,7 +104,7 @@ def write_fields(path, pore, voxel_size, fields: dict, origin=(0.0, 0.0, 0.0)) -
                     tmp.unlink()
             written.append(p)
     else:
-        raise ValueError(f"unknown fields format {ext!r}: use .h5 or .vti")
+        raise InputError(f"unknown fields format {ext!r}: use .h5 or .vti")
     return written
 
 

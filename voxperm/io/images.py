@@ -24,6 +24,7 @@ the voxels with value < T are pore, with ``pore='above'`` those with value >= T.
 """
 from __future__ import annotations
 
+import json
 import os
 import re
 import tempfile
@@ -32,11 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["ImageError", "VoxelImage", "read_image", "write_image", "to_pore", "check_pore",
            "parse_voxel_size"]
 
 
-class ImageError(ValueError):
+class ImageError(InputError):
     """A problem with an input image, described in one line with its fix."""
 
 
@@ -339,6 +342,32 @@ def atomic_path(path):
     os.umask(umask)
     os.chmod(tmp, 0o666 & ~umask)  # the final file gets ordinary permissions
     return Path(tmp)
+
+
+def write_json(path, data) -> Path:
+    """Write ``data`` as indented JSON, atomically (temporary file, then rename).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file; its folder is created when missing.
+    data : object
+        JSON-serialisable; numpy scalars are written as floats.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path = Path(path)
+    tmp = atomic_path(path)
+    try:
+        tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
 
 
 def write_image(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), attrs=None, extra=None) -> Path:

@@ -36,10 +36,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from .images import atomic_path
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "BODY_FIELDS", "WALL_FIELDS", "PackingError", "PackingArrays",
            "write_packing_group", "read_packing_group", "write_packing_file", "open_packing_group",
+           "is_packing_file",
            "read_table", "write_table"]
 
 FORMAT = "voxperm-packing"
@@ -53,7 +55,7 @@ WALL_FIELDS = ("point", "normal", "velocity", "kn", "friction", "servo", "measur
 """Per-wall datasets under ``walls/``."""
 
 
-class PackingError(ValueError):
+class PackingError(InputError):
     """A packing file or table is missing, corrupt or of the wrong kind."""
 
 
@@ -232,6 +234,30 @@ def write_packing_file(path, arrays: PackingArrays, seed=None) -> Path:
         if tmp.exists():
             tmp.unlink()
     return path
+
+
+def is_packing_file(path) -> bool:
+    """Whether ``path`` is a voxperm packing or staged (compaction) file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    bool
+        True for an HDF5 file with ``format = voxperm-packing`` or a
+        ``/stages`` group; False for anything else, or no file.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in (".h5", ".hdf5") or not path.is_file():
+        return False
+    import h5py
+    try:
+        with h5py.File(path, "r") as f:
+            return f.attrs.get("format") == FORMAT or "stages" in f
+    except OSError:
+        return False
 
 
 @contextmanager

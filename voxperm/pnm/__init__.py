@@ -4,7 +4,8 @@
 Needs the ``pnm`` extra (``pip install -e ".[pnm]"``); importing this package
 does not import PoreSpy or OpenPNM until a network is extracted.
 """
-from .network import DEFAULT_MODEL, SIZE_FACTOR_MODELS, PNMAxis, PNMResult, extract_network, pnm_permeability
+from .network import (DEFAULT_MODEL, SIZE_FACTOR_MODELS, PNMAxis, PNMResult, extract_network,
+                      pnm_permeability)
 
 __all__ = ["pnm_permeability", "extract_network", "PNMResult", "PNMAxis", "SIZE_FACTOR_MODELS",
            "DEFAULT_MODEL"]

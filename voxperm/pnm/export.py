@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError, MissingDependencyError, VoxpermError
 from ..io.fields import write_image_vti, write_network_vtp
 
 __all__ = ["export_vtk", "render_png"]
@@ -37,7 +38,7 @@ def export_vtk(prefix, pore, voxel_size, origin=(0.0, 0.0, 0.0), pnm=None, field
     if pnm is not None:
         pn = pnm.network
         if pn is None:
-            raise ValueError("the PNM result holds no network: call pnm_permeability(..., keep_network=True)")
+            raise InputError("the PNM result holds no network: call pnm_permeability(..., keep_network=True)")
         # PoreSpy's coordinates include its boundary pad: shift them into the image frame
         pad = np.array([3.0 * voxel_size[a] if f"pore.{'xyz'[a]}min" in pn else 0.0 for a in range(3)])
         pdata = {"diameter": pn["pore.diameter"], "volume": pn["pore.volume"],
@@ -57,7 +58,7 @@ def render_png(path, pore, voxel_size, network_vtp=None, size=(900, 700)) -> Pat
     try:
         import pyvista as pv
     except ImportError:
-        raise ImportError('rendering needs pyvista: pip install -e ".[viz]"') from None
+        raise MissingDependencyError('rendering needs pyvista: pip install -e ".[viz]"') from None
     grid = pv.ImageData(dimensions=np.array(pore.shape) + 1, spacing=voxel_size)
     grid.cell_data["solid"] = (~np.asarray(pore, bool)).ravel(order="F").astype(np.uint8)
     try:
@@ -77,7 +78,7 @@ def render_png(path, pore, voxel_size, network_vtp=None, size=(900, 700)) -> Pat
         pl.screenshot(str(path))
         pl.close()
     except Exception as e:
-        raise RuntimeError(f"off-screen rendering failed ({e.__class__.__name__}: {e}); on a headless "
+        raise VoxpermError(f"off-screen rendering failed ({e.__class__.__name__}: {e}); on a headless "
                            "machine run under Xvfb (pyvista.start_xvfb()) or install a VTK with "
                            "OSMesa/EGL (pip install vtk-osmesa)") from None
     return Path(path)

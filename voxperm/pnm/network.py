@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..errors import InputError, MissingDependencyError
 from ..io.images import ImageError, check_pore, parse_voxel_size
 from ..porespace import axis_index, flowing_fluid
 from ..units import MILLIDARCY_M2
@@ -55,7 +56,7 @@ def _import():
         import openpnm as op
         import porespy as ps
     except ImportError as e:
-        raise ImportError(f"the pore-network model needs PoreSpy and OpenPNM ({e.name} is missing): "
+        raise MissingDependencyError(f"the pore-network model needs PoreSpy and OpenPNM ({e.name} is missing): "
                           'pip install -e ".[pnm]"') from None
     for name in ("openpnm", "porespy"):
         logging.getLogger(name).setLevel(logging.ERROR)
@@ -119,7 +120,7 @@ def extract_network(pore, voxel_size, axes=("x", "y", "z"), model: str = DEFAULT
     """
     ps, op = _import()
     if model not in SIZE_FACTOR_MODELS:
-        raise ValueError(f"unknown hydraulic size-factor model {model!r}: use one of "
+        raise InputError(f"unknown hydraulic size-factor model {model!r}: use one of "
                          f"{', '.join(SIZE_FACTOR_MODELS)}")
     t = time.perf_counter()
     vs = parse_voxel_size(voxel_size)
@@ -152,7 +153,7 @@ def clip_size_factors(pn) -> int:
     bad = ~(np.isfinite(S) & (S > 0))
     S[bad] = np.inf
     if np.isinf(S).all(axis=1).any():
-        raise ValueError("a conduit has no positive segment length: the network geometry is "
+        raise InputError("a conduit has no positive segment length: the network geometry is "
                          "degenerate; try another --model")
     # models stay as they are, but the stored values are the clipped ones
     pn.models.pop("throat.hydraulic_size_factors@all", None)

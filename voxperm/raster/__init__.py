@@ -10,10 +10,10 @@
   (exact sphere-box volumes), the reference of the image's own error;
 * :func:`spheres_to_image` -- spheres given in voxel units (from :mod:`voxperm.geometry`).
 """
+from ..geometry import spheres_to_image
 from .draw import Raster, grid_for_box, rasterize
 from .grains import Grains, GrainsError, read_grain_csv, read_grains, sample_box
 from .porosity import GeometricPorosity, geometric_porosity
-from ..geometry import spheres_to_image
 from .subvolume import ResolutionWarning, central_cube, check_box, choose_voxel_size
 
 __all__ = ["Raster", "rasterize", "grid_for_box", "Grains", "GrainsError", "read_grains",

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InputError
 from ..geometry._quadrics import carve, count_solid
 from .grains import Grains, periodic_copies
 
@@ -106,9 +107,9 @@ def rasterize(grains: Grains, voxel_size, lo=None, hi=None, *, shape=None, origi
     """
     h = np.broadcast_to(np.asarray(voxel_size, float), (3,)).copy()
     if not np.all(np.isfinite(h) & (h > 0)):
-        raise ValueError(f"voxel size must be positive metres, got {voxel_size}")
+        raise InputError(f"voxel size must be positive metres, got {voxel_size}")
     if mode not in ("centre", "partial"):
-        raise ValueError(f"unknown mode {mode!r}: use 'centre' or 'partial'")
+        raise InputError(f"unknown mode {mode!r}: use 'centre' or 'partial'")
     if shape is None:
         lo = grains.lo if lo is None else lo
         hi = grains.hi if hi is None else hi
@@ -138,7 +139,7 @@ def rasterize(grains: Grains, voxel_size, lo=None, hi=None, *, shape=None, origi
     else:
         s = int(samples)
         if not 2 <= s <= 6:
-            raise ValueError(f"samples must be 2 to 6 sub-voxels per axis, got {samples}")
+            raise InputError(f"samples must be 2 to 6 sub-voxels per axis, got {samples}")
         i0 = np.clip(np.floor(cv[:, 0] - ev[:, 0]).astype(np.int64), 0, shape[0] - 1)
         i1 = np.clip(np.floor(cv[:, 0] + ev[:, 0]).astype(np.int64), 0, shape[0] - 1)
         span = i1 - i0 + 1

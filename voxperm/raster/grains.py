@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from ..geometry import bed_surface, quat_to_matrix
 
 __all__ = ["Grains", "GrainsError", "read_grains", "read_grain_csv",
@@ -44,7 +45,7 @@ SPHERE, ELLIPSOID, CLUMP = 0, 1, 2
 _KIND_NAMES = {SPHERE: "sphere", ELLIPSOID: "ellipsoid", CLUMP: "clump"}
 
 
-class GrainsError(ValueError):
+class GrainsError(InputError):
     """A grain list or packing cannot be rasterised as given (message names the fix)."""
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InputError
 from .draw import Raster, rasterize
 from .grains import Grains, read_grains, sample_box
 from .porosity import GeometricPorosity, geometric_porosity
@@ -76,10 +77,10 @@ def image_packing(source, *, voxel_size=None, voxels_per_diameter=None, percenti
     grains = source if isinstance(source, Grains) else read_grains(source, stage=stage, draw=draw,
                                                                    scale=scale)
     if grains.n_bodies == 0:
-        raise ValueError(f"{grains.source}: no grains to rasterise")
+        raise InputError(f"{grains.source}: no grains to rasterise")
     h = choose_voxel_size(grains, voxel_size, voxels_per_diameter, percentile)
     if cube is not None and box is not None:
-        raise ValueError("give --cube or --box, not both")
+        raise InputError("give --cube or --box, not both")
     if cube is not None:
         lo, hi, clear = central_cube(grains, cube, margin, center)
     elif box is not None:

@@ -5,7 +5,9 @@
 * :mod:`voxperm.stokes.solver` -- Krylov solve and convergence reporting
 * :mod:`voxperm.stokes.permeability` -- permeability in physical units
 * :mod:`voxperm.stokes.refine` -- resolution studies / Richardson extrapolation
+* :mod:`voxperm.stokes.axes` -- several axes in one run, checkpointed after each
 """
+from .axes import solve_axes
 from .mac import MacSystem, assemble
 from .permeability import AxisResult, PermeabilityResult, permeability
 from .refine import RichardsonEstimate, refine_study, resolution_study, richardson, upsample
@@ -13,4 +15,4 @@ from .solver import ConvergenceError, SolveInfo, solve_system
 
 __all__ = ["MacSystem", "assemble", "AxisResult", "PermeabilityResult", "permeability",
            "RichardsonEstimate", "refine_study", "resolution_study", "richardson", "upsample",
-           "ConvergenceError", "SolveInfo", "solve_system"]
+           "ConvergenceError", "SolveInfo", "solve_system", "solve_axes"]

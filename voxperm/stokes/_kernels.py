@@ -18,7 +18,6 @@ velocity block.
 import numba as nb
 import numpy as np
 
-
 _FAST = {"reassoc", "contract"}
 """Row sums may be reassociated (vectorised); no flag about NaN or Inf, which
 must still come out of a product."""

@@ -51,7 +51,15 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from ._kernels import basis_combine, basis_dot, basis_subtract, norm2, scaled_copy, touch_pages
+from ..errors import InputError
+from ._kernels import (
+    basis_combine,
+    basis_dot,
+    basis_subtract,
+    norm2,
+    scaled_copy,
+    touch_pages,
+)
 
 PAGE_BYTES = 4096
 """Stride of :meth:`Workspace.map_pages` (the smallest page size; huge pages need no more)."""
@@ -200,10 +208,10 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
         return x, 0, 0.0
     ws = Workspace(n, restart, z_dtype) if workspace is None else workspace
     if ws.n != n:
-        raise ValueError(f"GMRES workspace holds vectors of {ws.n}, the system has {n} unknowns")
+        raise InputError(f"GMRES workspace holds vectors of {ws.n}, the system has {n} unknowns")
     m, V, Z = ws.restart, ws.V, ws.Z
     if V.dtype != np.float64 and Z is None:
-        raise ValueError("a single-precision GMRES basis needs the flexible form (z_dtype)")
+        raise InputError("a single-precision GMRES basis needs the flexible form (z_dtype)")
     tmp = ws.tmp   # one work vector: temporaries would cost page faults every iteration
     if V.dtype == np.float64:
         def project(k, w):   # one classical Gram-Schmidt pass against V[:k] (BLAS)

@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from ..errors import InputError
 from . import _kernels as kern
 
 __all__ = ["MacSystem", "assemble"]
@@ -182,7 +183,7 @@ def _face_sides(fluid, d, periodic, axis):
 def _rows_to_csr(cols, vals, ncols):
     """CSR matrix from per-row column/value tables (column -1 = no entry)."""
     if cols.size >= 2**31 or ncols >= 2**31:
-        raise ValueError("more than 2**31 unknowns in one block: split the image")
+        raise InputError("more than 2**31 unknowns in one block: split the image")
     indptr, indices, data = kern.compact_rows(cols, vals)
     return sp.csr_matrix((data, indices, indptr), shape=(cols.shape[0], ncols))
 
@@ -215,10 +216,10 @@ def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
     MacSystem
     """
     if wall not in WALL_RULES:
-        raise ValueError(f"unknown wall rule {wall!r}: use 'mirror' or 'corner'")
+        raise InputError(f"unknown wall rule {wall!r}: use 'mirror' or 'corner'")
     periodic = bc == "periodic"
     if not periodic and bc != "walls":
-        raise ValueError(f"unknown boundary condition {bc!r}: use 'walls' or 'periodic'")
+        raise InputError(f"unknown boundary condition {bc!r}: use 'walls' or 'periodic'")
     fluid = np.ascontiguousarray(fluid, dtype=bool)
     shape = fluid.shape
     h = np.asarray(spacing, dtype=float)

@@ -23,9 +23,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..units import MILLIDARCY_M2, peak_memory_mb
 from ..io.images import ImageError, check_pore, parse_voxel_size
 from ..porespace import AXES, axis_index, flowing_fluid, percolating_fluid_periodic
+from ..units import MILLIDARCY_M2, peak_memory_mb
 from .mac import _shift, assemble
 from .precond import precision_for
 from .solver import build_preconditioner, krylov_workspace, solve_system

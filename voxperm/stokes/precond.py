@@ -51,6 +51,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
+from ..errors import InputError
 from . import _kernels as kern
 from .amg import VCycle
 
@@ -116,11 +117,11 @@ class StokesPreconditioner:
 
     def __init__(self, system, schur: str = "lsc", precision: str = "double"):
         if precision not in ("single", "double"):
-            raise ValueError(f"unknown precision {precision!r}: use 'single' or 'double'")
+            raise InputError(f"unknown precision {precision!r}: use 'single' or 'double'")
         self.precision = precision
         dt = np.float32 if precision == "single" else np.float64
         if schur not in SCHUR_CHOICES:
-            raise ValueError(f"unknown Schur approximation {schur!r}: use one of {SCHUR_CHOICES}")
+            raise InputError(f"unknown Schur approximation {schur!r}: use one of {SCHUR_CHOICES}")
         self.schur = schur
         self.A = _block_diag_csr(system.A)
         self.G = sp.vstack(system.G, format="csr")

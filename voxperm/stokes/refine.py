@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InputError
 from ..io.images import check_pore, parse_voxel_size
 from ..units import MILLIDARCY_M2
 
@@ -29,7 +30,7 @@ def upsample(pore, factor: int = 2) -> np.ndarray:
     """Split each voxel into ``factor**3`` voxels of the same phase."""
     f = int(factor)
     if f < 1:
-        raise ValueError(f"upsampling factor must be a positive integer, got {factor}")
+        raise InputError(f"upsampling factor must be a positive integer, got {factor}")
     out = np.asarray(pore)
     for ax in range(3):
         out = np.repeat(out, f, axis=ax)
@@ -68,7 +69,7 @@ def richardson(values, ratio: float = 2.0, order: float | None = 2.0) -> Richard
     """
     v = [float(x) for x in values]
     if len(v) < 2:
-        raise ValueError("Richardson extrapolation needs at least two levels")
+        raise InputError("Richardson extrapolation needs at least two levels")
     p, observed = order, False
     if len(v) >= 3:
         d1, d2 = v[-2] - v[-3], v[-1] - v[-2]
@@ -77,7 +78,7 @@ def richardson(values, ratio: float = 2.0, order: float | None = 2.0) -> Richard
             if np.isfinite(po) and po > 0:
                 p, observed = po, True
     if p is None:
-        raise ValueError("order unknown: give order= or at least three levels with a monotone trend")
+        raise InputError("order unknown: give order= or at least three levels with a monotone trend")
     fine, coarse = v[-1], v[-2]
     ext = fine + (fine - coarse) / (ratio**p - 1.0)
     err = abs(fine - ext) / abs(ext) if ext != 0 else float("inf")
@@ -141,6 +142,6 @@ def refine_study(pore, voxel_size, axis="z", levels: int = 2, **kwargs):
     pore = check_pore(pore)
     vs = np.asarray(parse_voxel_size(voxel_size))
     if levels < 2:
-        raise ValueError("a resolution study needs at least two levels (--refine 2)")
+        raise InputError("a resolution study needs at least two levels (--refine 2)")
     images = [(upsample(pore, 2**i), tuple(vs / 2**i)) for i in range(levels)]
     return resolution_study(images, axis=axis, order=2.0, **kwargs)

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InputError, NumericalError
 from .krylov import Workspace, gmres
 from .precond import StokesPreconditioner, precision_for
 
@@ -43,7 +44,7 @@ def build_preconditioner(system, schur: str, precision: str, workspace: Workspac
         return StokesPreconditioner(system, schur=schur, precision=precision)
 
 
-class ConvergenceError(RuntimeError):
+class ConvergenceError(NumericalError):
     """The linear solver diverged, stalled or ran out of iterations."""
 
     def __init__(self, message, info=None):
@@ -145,7 +146,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
         iterations) or when ``maxiter`` is reached above ``rtol``.
     """
     if not (0 < rtol < 1):
-        raise ValueError(f"rtol must be between 0 and 1, got {rtol}")
+        raise InputError(f"rtol must be between 0 and 1, got {rtol}")
     b = system.rhs()
     info = SolveInfo(dofs=system.dofs, schur=schur)
     bnorm = float(np.linalg.norm(b))
@@ -160,7 +161,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
     z_dtype = np.float32 if precision == "single" else None
     ws = workspace or krylov_workspace(system.dofs, precision, restart)
     if (ws.Z is None) != (z_dtype is None) or ws.n != b.size:
-        raise ValueError(f"the GMRES workspace ({ws.n} unknowns, stored vectors {ws.z_dtype}) does "
+        raise InputError(f"the GMRES workspace ({ws.n} unknowns, stored vectors {ws.z_dtype}) does "
                          f"not fit this solve ({b.size}, {z_dtype}): make it with krylov_workspace")
     P = preconditioner or build_preconditioner(system, schur, precision, ws)
     info.setup_seconds = time.perf_counter() - t0

@@ -29,23 +29,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError, MissingDependencyError, NotSettledError
+from ..io.images import write_json
+
 __all__ = ["run_study", "task_image", "task_solve", "run_tasks", "material_centres"]
 
 
-def _write_json(path, data):
-    from ..io.images import atomic_path
-
-    path = Path(path)
-    tmp = atomic_path(path)
-    try:
-        tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
-# -- tasks (module-level functions: Dask ships them to the workers) -----------------------
 def task_image(stages_file, stage, out, params: dict) -> str:
     """Rasterise the central cube of one stage into ``out`` (skipped if present)."""
     out = Path(out)
@@ -60,7 +49,7 @@ def task_image(stages_file, stage, out, params: dict) -> str:
         pim = image_packing(stages_file, stage=stage, **params)
     write_raster(out, pim)
     s = pim.summary()
-    _write_json(out.with_suffix(".json"), {k: s[k] for k in ("shape", "voxel_size_m", "box_lo_m",
+    write_json(out.with_suffix(".json"), {k: s[k] for k in ("shape", "voxel_size_m", "box_lo_m",
                                                               "box_hi_m", "porosity_image",
                                                               "porosity_geometric", "seconds")
                                            if k in s})
@@ -92,7 +81,7 @@ def task_solve(image, axis, out, params: dict, threads: int = 1, pnm: bool = Fal
         d["pnm"] = pnm_permeability(im.pore, im.voxel_size, axis,
                                     viscosity=params.get("viscosity", 1e-3)).to_dict()["axes"][axis]
     d["image"] = str(image)
-    _write_json(out, d)
+    write_json(out, d)
     return str(out)
 
 
@@ -147,7 +136,7 @@ def run_tasks(jobs, scheduler=None, workers=None, progress=None):
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
-        raise ImportError('Dask is needed for parallel studies: pip install -e ".[study]" '
+        raise MissingDependencyError('Dask is needed for parallel studies: pip install -e ".[study]" '
                           "(or pass --workers 0 to run the tasks one by one)") from None
     cluster = None
     if scheduler is None:
@@ -192,9 +181,9 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
     """Run a study (``cfg`` a :class:`~voxperm.study.config.StudyConfig`) into
     ``out_dir``; returns the summary (also DIR/summary.json)."""
     from ..dem.compaction import CompactionConfig, compact
-    from ..dem.pluviation import pluviate
     from ..dem.config import with_later_defaults
     from ..dem.packing import read_packing, write_packing
+    from ..dem.pluviation import pluviate
     from .report import analyse, write_report
 
     out = Path(out_dir)
@@ -211,12 +200,12 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
         theirs.pop("notes", None)   # notes go to the report only: they change no result
         mine.pop("notes", None)
         if theirs != mine:
-            raise ValueError(f"{out} holds a study made with another config: use another --out "
+            raise InputError(f"{out} holds a study made with another config: use another --out "
                              "or drop --resume to start over")
     elif cfg_json.exists() and not resume:
-        raise ValueError(f"{out} already holds a study: pass --resume to continue it or choose "
+        raise InputError(f"{out} already holds a study: pass --resume to continue it or choose "
                          "another --out")
-    _write_json(cfg_json, dict(config=cfg.to_dict()))
+    write_json(cfg_json, dict(config=cfg.to_dict()))
     times = {}
     # 1. packing
     pack_path = out / "packing.h5"
@@ -235,7 +224,7 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
             log(f"pluviation: {cfg.pack.n_particles} grains, settled={res.settled}, "
                 f"{time.perf_counter() - t:.0f} s")
             if not res.settled:
-                raise RuntimeError("the pluviation did not settle within its max_time; raise "
+                raise NotSettledError("the pluviation did not settle within its max_time; raise "
                                    "[stop] max_time in the config and rerun with --resume")
     times["pluviation_s"] = time.perf_counter() - t
     # 2. compaction
@@ -246,7 +235,7 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
                             gravity_ramp=cfg.gravity_ramp)
     records = compact(str(pack_path), ccfg, str(stages_path), resume=stages_path.exists(),
                       progress=progress)
-    _write_json(out / "stages.json", records)
+    write_json(out / "stages.json", records)
     times["compaction_s"] = time.perf_counter() - t
     log(f"compaction: {len(records)} stages, {times['compaction_s']:.0f} s")
     # 3.-4. images and solves as tasks
@@ -277,7 +266,7 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
         bar.close()
     times["tasks_s"] = time.perf_counter() - t
     if failures:
-        _write_json(out / "failures.json", failures)
+        write_json(out / "failures.json", failures)
         for k, why in failures.items():
             log(f"task {k} failed: {why}")
     elif (out / "failures.json").exists():
@@ -289,7 +278,7 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
     summary["failed_tasks"] = failures
     write_report(cfg, out, summary)
     times["analysis_s"] = time.perf_counter() - t
-    _write_json(out / "summary.json", summary)
+    write_json(out / "summary.json", summary)
     return summary
 
 

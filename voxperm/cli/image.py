@@ -1,0 +1,149 @@
+"""``voxperm solve`` and ``voxperm info``: images in, permeability and porosity out."""
+from __future__ import annotations
+
+import sys
+
+from ..errors import InputError
+from ..io import write_json
+from ..io.packing import is_packing_file
+from ..units import MILLIDARCY_M2
+from ._common import add_read_options, axes_of, read
+
+
+def register(sub) -> None:
+    """Add ``solve`` and ``info`` to the subcommands ``sub``."""
+    s = sub.add_parser("solve", help="permeability along x, y, z by the MAC Stokes solver")
+    s.add_argument("image", help=".h5/.hdf5, .npy/.npz, .tif/.tiff (or folder of slices), .raw")
+    add_read_options(s)
+    s.add_argument("--axis", default="z", choices=("x", "y", "z", "all"), help="flow axis (default z)")
+    s.add_argument("--bc", default="walls", choices=("walls", "periodic"),
+                   help="walls: pressure inlet/outlet, no-slip sides (default); periodic: body force")
+    s.add_argument("--rtol", type=float, default=1e-6, help="true relative residual target (default 1e-6)")
+    s.add_argument("--maxiter", type=int, default=2000, help="maximum Krylov iterations")
+    s.add_argument("--refine", type=int, default=0, metavar="N",
+                   help="resolution study with N levels (2: image and its 2x up-sampled copy)")
+    s.add_argument("--fluid", default="liquid", choices=("liquid", "gas"),
+                   help="Darcy form: liquid (eq. 7) or gas (eq. 8, P0 = 1 atm)")
+    s.add_argument("--p-in", type=float, help="inlet pressure, Pa (liquid default 1, gas 1.1 atm)")
+    s.add_argument("--p-out", type=float, help="outlet pressure, Pa (liquid default 0, gas 1 atm)")
+    s.add_argument("--viscosity", type=float, default=1e-3, help="dynamic viscosity, Pa s (default water)")
+    s.add_argument("--density", type=float, help="density for the Reynolds number, kg/m3")
+    s.add_argument("--schur", default="lsc", choices=("lsc", "simple", "identity"),
+                   help="pressure Schur-complement approximation (default lsc)")
+    s.add_argument("--wall", default="corner", choices=("corner", "mirror"),
+                   help="tangential no-slip rule at staircase corners (default corner)")
+    s.add_argument("--json", help="write the result as JSON to this file")
+    s.add_argument("--fields", help="write velocity and pressure to OUT.h5 or OUT.vti")
+    s.add_argument("--resume", action="store_true",
+                   help="reuse the axes already solved in --json OUT (written after every axis)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_solve)
+
+    i = sub.add_parser("info", help="shape, voxel size, porosity and percolation per axis")
+    i.add_argument("image")
+    add_read_options(i)
+    i.add_argument("--bc", default="walls", choices=("walls", "periodic"))
+    i.add_argument("--json", help="write the summary as JSON to this file")
+    i.add_argument("--stage", help="for a staged packing file: stage index or name")
+    i.set_defaults(func=cmd_info)
+
+
+
+def _print_table(res, im, out):
+    vs = res.voxel_size_m
+    vtxt = f"{vs[0]:.4g} m" if len(set(vs)) == 1 else "x".join(f"{v:.4g}" for v in vs) + " m"
+    print(f"image {im.source}  shape {'x'.join(map(str, res.shape))}  voxel {vtxt}  "
+          f"porosity {res.porosity:.4f}  bc {res.bc}  fluid {res.fluid}", file=out)
+    refine = any("k_extrapolated_m2" in r.extra for r in res.axes.values())
+    head = (f"{'axis':4} {'perc':>4} {'phi_conn':>8} {'k (mD)':>12} {'k (m2)':>11} {'iters':>5} "
+            f"{'residual':>8} {'dofs':>9} {'time s':>7}")
+    if refine:
+        head += f" {'k_extrap (mD)':>13} {'err est':>7} {'order':>5}"
+    print(head, file=out)
+    for name, r in res.axes.items():
+        line = (f"{name:4} {'yes' if r.percolates else 'no':>4} {r.connected_porosity:8.4f} "
+                f"{r.k_mD:12.5g} {r.k_m2:11.4e} {r.iterations:5d} {r.relative_residual:8.1e} "
+                f"{r.dofs:9d} {r.seconds:7.2f}")
+        if refine and "k_extrapolated_m2" in r.extra:
+            e = r.extra
+            line += (f" {e['k_extrapolated_mD']:13.5g} {e['error_estimate']:7.2%} "
+                     f"{e['richardson_order']:5.2f}")
+        print(line, file=out)
+    for name, r in res.axes.items():
+        if r.message:
+            print(r.message, file=out)
+    if res.tensor_m2 is not None:
+        print("permeability tensor (mD), rows = flux, columns = forcing:", file=out)
+        for row in res.tensor_m2:
+            print("  " + "  ".join(f"{v / MILLIDARCY_M2:12.5g}" for v in row), file=out)
+    print(f"peak memory {res.peak_memory_mb:.0f} MB", file=out)
+
+
+def cmd_solve(args):
+    from ..stokes.axes import solve_axes
+
+    im = read(args)
+    kw = dict(bc=args.bc, viscosity=args.viscosity, fluid=args.fluid,
+              p_in=args.p_in, p_out=args.p_out, density=args.density, rtol=args.rtol,
+              maxiter=args.maxiter, schur=args.schur, wall=args.wall,
+              progress=not args.quiet)
+    if args.refine and args.refine > 1 and args.fields:
+        raise InputError("--fields cannot be combined with --refine: solve once to write fields")
+    if args.resume and not args.json:
+        raise InputError("--resume needs --json OUT (the checkpoint of finished axes)")
+    res, fields = solve_axes(im.pore, im.voxel_size, axes_of(args.axis), refine=args.refine,
+                             checkpoint=args.json, resume=args.resume,
+                             return_fields=bool(args.fields), source=im.source, log=print, **kw)
+    _print_table(res, im, sys.stdout)
+    if args.fields and fields:
+        from ..io import write_fields
+
+        for p in write_fields(args.fields, im.pore, im.voxel_size, fields, im.origin):
+            print(f"fields written to {p}")
+    return 0
+
+
+def cmd_info_packing(args):
+    from ..dem.packing import read_packing
+    from ..dem.pluviation import packing_stats
+
+    pk = read_packing(args.image, stage=args.stage)
+    st = packing_stats(pk)
+    print(f"packing    {pk.source}")
+    print(f"bodies     {st['n_particles']} ({st['n_pebbles']} spheres/pebbles)")
+    for name, c in st["class_counts"].items():
+        print(f"class      {name}: {c}")
+    print(f"box        {' x '.join(f'{h - l:.4g}' for l, h in zip(pk.lo, pk.hi))} m, periodic "
+          f"{''.join(a for a, p in zip('xyz', pk.periodic) if p) or 'none'}")
+    phi = st.get("porosity")
+    print(f"porosity   {'n/a (' + st.get('porosity_note', '') + ')' if phi is None else f'{phi:.5f}'}"
+          + ("" if phi is None else f" (bed interior, {st['porosity_margin_m']:.3g} m from walls and surface)"))
+    print(f"coordination {st['coordination_number']:.3f} ({st['coordination_number_no_rattlers']:.3f} without rattlers)")
+    out = dict(source=pk.source, **st, seed=pk.attrs.get("seed"))
+    if args.json:
+        write_json(args.json, out)
+    return 0
+
+
+def cmd_info(args):
+    from ..porespace import AXES, summarize
+
+    if is_packing_file(args.image):
+        return cmd_info_packing(args)
+    im = read(args)
+    vs = im.voxel_size
+    print(f"image      {im.source}")
+    print(f"shape      {' x '.join(map(str, im.shape))} voxels ({im.pore.size} in all)")
+    print(f"voxel size {vs[0]:.6g} x {vs[1]:.6g} x {vs[2]:.6g} m")
+    print(f"extent     {' x '.join(f'{n * v:.4g}' for n, v in zip(im.shape, vs))} m")
+    print(f"porosity   {im.porosity:.5f}")
+    out = {"source": im.source, "shape": list(im.shape), "voxel_size_m": list(vs),
+           "porosity": im.porosity, "bc": args.bc, "axes": {}}
+    for a in AXES:
+        s = summarize(im.pore, a, bc=args.bc)
+        print(f"axis {a}     percolates {'yes' if s.percolates else 'no ':3}  "
+              f"connected porosity {s.connected_porosity:.5f} ({args.bc})")
+        out["axes"][a] = {"percolates": s.percolates, "connected_porosity": s.connected_porosity}
+    if args.json:
+        write_json(args.json, out)
+    return 0

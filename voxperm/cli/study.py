@@ -1,0 +1,37 @@
+"""``voxperm study``: the paper's study end to end."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ._common import say_error
+
+
+def register(sub) -> None:
+    """Add ``study`` to the subcommands ``sub``."""
+    st = sub.add_parser("study", help="the paper's study: pluviation, compaction, images, k along "
+                        "x, y, z per stage, anisotropy fit, report")
+    st.add_argument("config", help="study TOML (examples/paper_homogeneous.toml, paper_shenhu.toml)")
+    st.add_argument("--out", required=True, help="study folder (every intermediate lands here)")
+    st.add_argument("--quick", action="store_true", help="the config's reduced [quick] version")
+    st.add_argument("--resume", action="store_true", help="compute only what DIR lacks")
+    st.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (default: an "
+                    "embedded LocalCluster)")
+    st.add_argument("--workers", type=int, help="LocalCluster workers (default: CPU count; 0: run "
+                    "the tasks in this process, no Dask)")
+    st.add_argument("--quiet", action="store_true", help="no progress bars")
+    st.set_defaults(func=cmd_study)
+
+
+def cmd_study(args):
+    from ..study import load_study, run_study
+
+    cfg = load_study(args.config, quick=args.quick)
+    summary = run_study(cfg, args.out, resume=args.resume, scheduler=args.scheduler,
+                        workers=args.workers, progress=not args.quiet)
+    print((Path(args.out) / "report.md").read_text())
+    failed = summary.get("failed_tasks") or {}
+    if failed:
+        say_error(f"{len(failed)} tasks failed (see {Path(args.out) / 'failures.json'}); "
+                  "rerun with --resume")
+        return 3
+    return 0
