@@ -4,8 +4,10 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 TSTAMP := $(VENV)/.installed-test
+DSTAMP := $(VENV)/.installed-docs
+LSTAMP := $(VENV)/.installed-lint
 
-.PHONY: demo test test-all bench clean
+.PHONY: demo test test-all bench docs lint clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -17,6 +19,14 @@ $(STAMP): pyproject.toml | $(BIN)/python
 
 $(TSTAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[test]"
+	touch $@ $(STAMP)
+
+$(DSTAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[docs]"
+	touch $@ $(STAMP)
+
+$(LSTAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[lint]"
 	touch $@ $(STAMP)
 
 ## demo: create .venv, install, solve the embedded sample along z
@@ -32,6 +42,15 @@ test: $(TSTAMP)
 test-all: $(TSTAMP)
 	$(BIN)/python -m pytest -q -m ""
 
+## docs: build the documentation into site/ (MkDocs; any warning fails the build)
+docs: $(DSTAMP)
+	$(BIN)/mkdocs build --strict --quiet
+
+## lint: the import contract (layers, see pyproject.toml) and ruff
+lint: $(LSTAMP)
+	$(BIN)/lint-imports
+	$(BIN)/ruff check voxperm tests benchmarks
+
 ## bench: solver and DEM benchmarks (prints tables; see README)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/solve_scaling.py
@@ -40,4 +59,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/raster_throughput.py
 
 clean:
-	rm -rf $(VENV) *.egg-info .pytest_cache demo_result.json
+	rm -rf $(VENV) *.egg-info .pytest_cache demo_result.json site

@@ -85,7 +85,7 @@ def test_mean_inclination_over_all_non_spherical_grains():
 def test_stage_table_shows_the_non_spherical_mean():
     import io
 
-    from voxperm.cli import _stage_table
+    from voxperm.cli.dem import _stage_table
 
     base = dict(wall_stress_mpa=0.0, love_weber_zz_mpa=0.0, porosity=0.5, coordination_number=4.0,
                 steps=10, seconds=1.0, mean_inclination_deg={"plate": 34.0, "rod": 16.0})

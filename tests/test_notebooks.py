@@ -1,5 +1,4 @@
 """The FD-vs-PNM notebooks run top to bottom (small sizes) and draw their figures."""
-import os
 from pathlib import Path
 
 import pytest

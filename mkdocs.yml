@@ -1,0 +1,35 @@
+site_name: voxperm
+site_description: Directional permeability of granular sediments and rocks from voxel images
+docs_dir: docs
+site_dir: site
+theme: readthedocs
+strict: true
+nav:
+  - Home: index.md
+  - Guides:
+      - solve and info: guide/solve.md
+      - pack: guide/pack.md
+      - compact: guide/compact.md
+      - rasterize and solve-packing: guide/rasterize.md
+      - pnm and compare: guide/pnm.md
+      - study: guide/study.md
+  - Conventions and file formats: formats.md
+  - The method: method.md
+  - Verification: verification.md
+  - Benchmarks: benchmarks.md
+  - Performance notes: performance.md
+  - The paper's study: paper.md
+  - Python API: api.md
+  - Contributing: contributing.md
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            heading_level: 3
+            members_order: source
+            filters: ["!^_"]
