@@ -30,13 +30,13 @@ def test_h5_three_voxel_sizes_and_dataset(tmp_path, im):
         f.attrs["voxel_size"] = [1e-6, 2e-6, 3e-6]
     r = read_image(p, dataset="scan/seg")
     assert r.voxel_size == (1e-6, 2e-6, 3e-6)
-    with pytest.raises(ImageError, match="no dataset 'image'.*--dataset"):
+    with pytest.raises(ImageError, match="no dataset .image.*`dataset`"):
         read_image(p)
 
 
 def test_voxel_size_override_and_missing(tmp_path, im):
     np.save(tmp_path / "a.npy", im)
-    with pytest.raises(ImageError, match="no voxel size.*--voxel-size"):
+    with pytest.raises(ImageError, match="no voxel size.*`voxel_size`"):
         read_image(tmp_path / "a.npy")
     assert read_image(tmp_path / "a.npy", voxel_size="4e-6").voxel_size == (4e-6,) * 3
     with pytest.raises(ImageError, match="positive"):
@@ -69,7 +69,7 @@ def test_tiff_stack_axis_order(tmp_path, im):
 def test_grey_threshold(tmp_path):
     grey = np.arange(4 * 4 * 4, dtype=np.uint8).reshape(4, 4, 4) * 3
     np.save(tmp_path / "g.npy", grey)
-    with pytest.raises(ImageError, match="not binary.*--threshold"):
+    with pytest.raises(ImageError, match="not binary.*`threshold`"):
         read_image(tmp_path / "g.npy", voxel_size=1e-6)
     below = read_image(tmp_path / "g.npy", voxel_size=1e-6, threshold=90).pore
     above = read_image(tmp_path / "g.npy", voxel_size=1e-6, threshold=90, pore="above").pore
@@ -78,7 +78,7 @@ def test_grey_threshold(tmp_path):
 
 def test_pore_value(tmp_path, im):
     np.save(tmp_path / "l.npy", np.where(im, 255, 0).astype(np.uint8))
-    with pytest.raises(ImageError, match="pore value 1 not in the image.*--pore-value"):
+    with pytest.raises(ImageError, match="pore value 1 not in the image.*`pore_value`"):
         read_image(tmp_path / "l.npy", voxel_size=1e-6)
     assert np.array_equal(read_image(tmp_path / "l.npy", voxel_size=1e-6, pore_value=255).pore, im)
     assert np.array_equal(read_image(tmp_path / "l.npy", voxel_size=1e-6, pore_value=0).pore, ~im)
@@ -89,7 +89,7 @@ def test_raw(tmp_path, im):
     a.ravel(order="F").tofile(tmp_path / "a.raw")
     r = read_image(tmp_path / "a.raw", voxel_size=1e-6, shape="5,6,7", dtype="uint8")
     assert np.array_equal(r.pore, im)
-    with pytest.raises(ImageError, match="needs --shape"):
+    with pytest.raises(ImageError, match="needs `shape`"):
         read_image(tmp_path / "a.raw", voxel_size=1e-6)
     with pytest.raises(ImageError, match="bytes but shape"):
         read_image(tmp_path / "a.raw", voxel_size=1e-6, shape="5,6,8", dtype="uint8")

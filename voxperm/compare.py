@@ -55,12 +55,24 @@ class Comparison:
         return pnm.k_m2 / fd.k_m2 if fd.k_m2 > 0 else float("nan")
 
     def to_dict(self) -> dict:
+        """The comparison as plain numbers (JSON).
+
+        Returns
+        -------
+        dict
+        """
         return dict(axis=self.axis, reference=self.reference, k_reference_m2=self.k_reference_m2,
                     k_reference_mD=self.k_reference_m2 / MILLIDARCY_M2, ratio_pnm_fd=self.ratio_pnm_fd,
                     shape=list(self.shape), voxel_size_m=list(self.voxel_size_m),
                     porosity=self.porosity, rows=[asdict(r) for r in self.rows])
 
     def table(self) -> str:
+        """The comparison as a printed table (method, k, difference, time, peak memory).
+
+        Returns
+        -------
+        str
+        """
         lines = [f"axis {self.axis}: difference from {self.reference}",
                  f"{'method':36} {'k (mD)':>12} {'diff':>8} {'time s':>8} {'peak MB':>8}"]
         for r in self.rows:
@@ -151,6 +163,21 @@ def compare(pore, voxel_size, axis: str = "z", refine: int = 0, *, isolate: bool
     fd_kw, pnm_kw : dict
         Passed to :func:`voxperm.stokes.permeability` and
         :func:`voxperm.pnm.pnm_permeability`.
+
+    Returns
+    -------
+    Comparison
+        One row per method (FD, FD extrapolated with ``refine``, PNM), the
+        differences from the reference (the extrapolated FD value when there is
+        one) and the PNM / FD ratio.
+
+    Raises
+    ------
+    InputError
+        For an unknown axis.
+    NumericalError
+        When an isolated method's process dies (e.g. out of memory); an error
+        raised in that process is raised again here.
     """
     pore = check_pore(pore)
     vs = parse_voxel_size(voxel_size)

@@ -14,7 +14,29 @@ __all__ = ["sc_sphere_array", "sc_radius", "random_sphere_pack"]
 
 
 def sc_radius(solid_fraction: float) -> float:
-    """Sphere radius (in cell edges) of a simple-cubic array of given solid fraction."""
+    """Sphere radius (in cell edges) of a simple-cubic array of given solid fraction.
+
+    Parameters
+    ----------
+    solid_fraction : float
+        In (0, pi/6] (touching spheres at pi/6; the tabulated 0.5236 counts as
+        touching).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    InputError
+        For a solid fraction outside the range.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> bool(np.isclose(sc_radius(np.pi / 6), 0.5))     # touching spheres
+    True
+    """
     c = float(solid_fraction)
     if np.pi / 6 < c <= np.pi / 6 + 1e-4:  # tabulated 0.5236 = touching spheres
         c = np.pi / 6
@@ -24,7 +46,19 @@ def sc_radius(solid_fraction: float) -> float:
 
 
 def sc_sphere_array(n: int, solid_fraction: float) -> np.ndarray:
-    """One periodic cell (n³ voxels) of a simple-cubic sphere array, True = pore."""
+    """One periodic cell (n³ voxels) of a simple-cubic sphere array, True = pore.
+
+    Parameters
+    ----------
+    n : int
+        Voxels along the cell edge.
+    solid_fraction : float
+        Solid fraction of the array (Zick and Homsy's c).
+
+    Returns
+    -------
+    ndarray of bool, shape (n, n, n)
+    """
     r = sc_radius(solid_fraction) * n
     return spheres_to_image((n, n, n), [[n / 2, n / 2, n / 2]], r, periodic=True)
 
@@ -48,6 +82,23 @@ def random_sphere_pack(shape, diameter: float, solid_fraction: float = 0.60, see
         Target solid fraction from the sphere count (overlaps aside).
     seed : int
         Random seed (same seed, same pack).
+
+    iterations : int
+        Largest number of push-apart sweeps.
+    tol : float
+        Largest overlap left, in diameters.
+    return_spheres : bool
+        Also return the sphere centres (voxel units).
+
+    Returns
+    -------
+    ndarray of bool, or (ndarray of bool, ndarray)
+        The image, and the centres when ``return_spheres``.
+
+    Raises
+    ------
+    InputError
+        When the box is too small for one sphere.
     """
     from .geometry._relax import relax_overlaps
 

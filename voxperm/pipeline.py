@@ -24,8 +24,17 @@ __all__ = ["PackingStudy", "solve_packing"]
 
 @dataclass
 class PackingStudy:
-    """Images (coarse to fine), their permeability results and the
-    Richardson estimates per axis."""
+    """Images of one box at several voxel sizes, their results and the estimates.
+
+    Attributes
+    ----------
+    images : list of PackingImage
+        Coarse to fine.
+    results : list of PermeabilityResult
+        One per image.
+    estimates : dict of str to RichardsonEstimate
+        Per axis, with two or more levels.
+    """
 
     images: list
     results: list
@@ -36,6 +45,12 @@ class PackingStudy:
         return self.images[-1]
 
     def to_dict(self) -> dict:
+        """The study as plain numbers (JSON): the box, every level and the estimates.
+
+        Returns
+        -------
+        dict
+        """
         levels = []
         for im, res in zip(self.images, self.results):
             levels.append(dict(voxel_size_m=list(im.raster.voxel_size), shape=list(im.raster.pore.shape),
@@ -58,12 +73,61 @@ def solve_packing(source, voxel_size=None, *, voxels_per_diameter=None, levels: 
                   ratio: int = 2, axis="z", stage=None, draw: str = "ellipsoid", cube=None,
                   margin: float = 0.0, center=None, box=None, scale: float = 1.0,
                   order: float | None = 1.0, **solve_kw) -> PackingStudy:
-    """Permeability of a packing box at ``levels`` voxel sizes ``h / ratio**i``
-    with a Richardson estimate of the geometric (staircase) error.
+    """Permeability of a box of a packing at several voxel sizes, with its staircase error.
 
-    ``order`` is the assumed convergence order with two levels (1, the
-    staircase error of curved walls); with three or more levels the observed
-    order is used.  ``solve_kw`` goes to :func:`voxperm.stokes.permeability`.
+    The box is rasterised at ``h / ratio**i`` for ``i < levels`` from the grains
+    (not by up-sampling, so the staircase error of curved grains shrinks too),
+    each image is solved, and the values are Richardson-extrapolated.
+
+    Parameters
+    ----------
+    source : str or Path
+        Packing or stage file, or CSV grain list.
+    voxel_size : float, optional
+        The coarsest voxel edge h (m); or give ``voxels_per_diameter``.
+    voxels_per_diameter : float, optional
+        h = smallest grain diameter / this.
+    levels : int
+        Number of voxel sizes.
+    ratio : int
+        Refinement ratio between levels.
+    axis : str or list
+        Flow axis (axes), as for :func:`voxperm.stokes.permeability`.
+    stage : int or str, optional
+        Compaction stage of a stage file (default the last).
+    draw : {'ellipsoid', 'pebbles'}
+        How DEM ellipsoid clumps are drawn.
+    cube : float, optional
+        Edge of a cube (m) centred in the sample (or at ``center``).
+    margin : float
+        Least distance (m) from the box to walls, floor and free surface.
+    center : sequence of 3 float, optional
+        Centre of the cube (m).
+    box : tuple of two sequences, optional
+        ``(lo, hi)`` of any box instead of ``cube``.
+    scale : float
+        Multiplies the lengths of a CSV grain list.
+    order : float or None
+        Assumed convergence order with two levels (1: the staircase error of
+        curved walls); with three or more levels the observed order is used.
+    **solve_kw
+        Passed to :func:`voxperm.stokes.permeability` (``rtol``,
+        ``viscosity``, ``bc``, ...).
+
+    Returns
+    -------
+    PackingStudy
+
+    Raises
+    ------
+    InputError
+        For ``levels < 1`` (and, from the rasteriser, a bad box or voxel size).
+
+    Examples
+    --------
+    >>> study = solve_packing("data/shenhu_quick_packing.h5", voxel_size=0.8e-6,
+    ...                       cube=12e-6, levels=1, axis="z")          # doctest: +SKIP
+    >>> study.results[0].axes["z"].k_mD                                # doctest: +SKIP
     """
     from .stokes.refine import resolution_study
 

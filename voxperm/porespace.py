@@ -38,12 +38,25 @@ _FACE_STRUCTURE = ndimage.generate_binary_structure(3, 1)
 
 
 def axis_index(axis) -> int:
-    """Return the array axis (0, 1, 2) for ``'x'``, ``'y'``, ``'z'`` or an int.
+    """The array axis (0, 1, 2) of ``'x'``, ``'y'``, ``'z'`` or an int.
+
+    Parameters
+    ----------
+    axis : str or int
+
+    Returns
+    -------
+    int
 
     Raises
     ------
-    ValueError
+    InputError
         For anything else, with the accepted values in the message.
+
+    Examples
+    --------
+    >>> axis_index("z"), axis_index(1)
+    (2, 1)
     """
     if isinstance(axis, (int, np.integer)) and int(axis) in (0, 1, 2):
         return int(axis)
@@ -163,7 +176,27 @@ class PoreSpaceSummary:
 
 
 def summarize(pore: np.ndarray, axis, bc: str = "walls") -> PoreSpaceSummary:
-    """Total porosity, connected porosity and percolation along ``axis``."""
+    """Total porosity, connected porosity and percolation along ``axis``.
+
+    Parameters
+    ----------
+    pore : ndarray of bool
+        The image (True = pore).
+    axis : str or int
+        Flow axis.
+    bc : {'walls', 'periodic'}
+        Walls: fluid connected to both the inlet and the outlet face;
+        periodic: clusters that wrap around the box along ``axis``.
+
+    Returns
+    -------
+    PoreSpaceSummary
+
+    Raises
+    ------
+    InputError
+        For an unknown boundary condition.
+    """
     a = axis_index(axis)
     if bc == "walls":
         conn = flowing_fluid(pore, a)

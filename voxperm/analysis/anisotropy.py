@@ -15,10 +15,31 @@ __all__ = ["stage_anisotropy", "relative_decrease", "anisotropy_fit"]
 
 
 def stage_anisotropy(k_mD: dict) -> dict:
-    """``{'kh_mD', 'kv_mD', 'ai', 'inv_ai'}`` from ``{'x': kx, 'y': ky, 'z': kz}``.
+    """Horizontal and vertical permeability and the anisotropy index of one stage.
 
-    AI is NaN (not an error) when k_h is zero, i.e. the stage does not flow
-    horizontally; k_v = 0 with k_h > 0 gives AI = 0.
+    k_h is the mean of k_x and k_y, k_v is k_z, AI = k_v / k_h.
+
+    Parameters
+    ----------
+    k_mD : dict
+        ``{'x': kx, 'y': ky, 'z': kz}`` (any one unit, e.g. mD).
+
+    Returns
+    -------
+    dict
+        ``kh_mD``, ``kv_mD``, ``ai`` and ``inv_ai``.  AI is NaN (not an error)
+        when k_h is zero, i.e. the stage does not flow horizontally; k_v = 0 with
+        k_h > 0 gives AI = 0 and 1/AI NaN.
+
+    Raises
+    ------
+    InputError
+        When an axis is missing.
+
+    Examples
+    --------
+    >>> stage_anisotropy({"x": 20.0, "y": 30.0, "z": 12.5})["ai"]
+    0.5
     """
     missing = [a for a in "xyz" if a not in k_mD]
     if missing:
@@ -30,8 +51,26 @@ def stage_anisotropy(k_mD: dict) -> dict:
 
 
 def relative_decrease(stress, k) -> list:
-    """Relative decrease ``(k_i - k_j) / k_i`` over each interval of consecutive
-    stresses, as ``[{'from_mpa', 'to_mpa', 'decrease'}]``."""
+    """Relative decrease of ``k`` over each interval of consecutive stresses.
+
+    Parameters
+    ----------
+    stress : sequence of float
+        Stresses (any order; sorted here).
+    k : sequence of float
+        The quantity at each stress (e.g. k_h).
+
+    Returns
+    -------
+    list of dict
+        ``{'from_mpa', 'to_mpa', 'decrease'}`` with ``decrease = (k_i - k_j) / k_i``
+        (NaN where ``k_i`` is not positive).
+
+    Examples
+    --------
+    >>> round(relative_decrease([0, 3], [24.31, 13.11])[0]["decrease"], 4)   # the paper's k_h
+    0.4607
+    """
     s = np.asarray(stress, float)
     k = np.asarray(k, float)
     order = np.argsort(s, kind="stable")
@@ -42,7 +81,23 @@ def relative_decrease(stress, k) -> list:
 
 
 def anisotropy_fit(stress, inv_ai, min_points: int = 3):
-    """Piecewise-linear fit of 1/AI against stress (eq. 10 of the paper)."""
+    """Piecewise-linear fit of 1/AI against stress (eq. 10 of the paper).
+
+    Stages whose 1/AI is not finite are left out.
+
+    Parameters
+    ----------
+    stress : sequence of float
+        Stress of each stage (MPa).
+    inv_ai : sequence of float
+        1/AI of each stage.
+    min_points : int
+        Fewest stages in each segment.
+
+    Returns
+    -------
+    PiecewiseFit
+    """
     s = np.asarray(stress, float)
     v = np.asarray(inv_ai, float)
     ok = np.isfinite(s) & np.isfinite(v)

@@ -56,6 +56,18 @@ class PiecewiseFit:
     p_value: float = 1.0
 
     def predict(self, x):
+        """Values of the fitted line(s) at ``x``.
+
+        Parameters
+        ----------
+        x : array_like
+            Where to evaluate.
+
+        Returns
+        -------
+        ndarray
+            The left segment up to the breakpoint, the right one beyond it.
+        """
         x = np.asarray(x, float)
         if self.breakpoint is None:
             s = self.segments[0]
@@ -64,13 +76,42 @@ class PiecewiseFit:
         return np.where(x <= self.breakpoint, a.slope * x + a.intercept, b.slope * x + b.intercept)
 
     def to_dict(self) -> dict:
+        """The fit as plain numbers (JSON).
+
+        Returns
+        -------
+        dict
+            ``breakpoint_mpa``, ``intersection_mpa``, ``segments``, ``bic``,
+            ``bic_one_line``, ``p_value``.
+        """
         return dict(breakpoint_mpa=self.breakpoint, intersection_mpa=self.intersection,
                     segments=[asdict(s) for s in self.segments], bic=self.bic,
                     bic_one_line=self.bic_one_line, p_value=self.p_value)
 
 
 def line_fit(x, y) -> Segment:
-    """Least-squares line through (x, y) with its R^2."""
+    """Least-squares line through (x, y) with its R².
+
+    Parameters
+    ----------
+    x, y : sequence of float
+        The points.
+
+    Returns
+    -------
+    Segment
+        Slope, intercept, R², the x range, the number of points and the SSE.
+
+    Raises
+    ------
+    InputError
+        With fewer than two distinct x values.
+
+    Examples
+    --------
+    >>> round(line_fit([0, 1, 2], [1, 3, 5]).slope, 12)
+    2.0
+    """
     x = np.asarray(x, float)
     y = np.asarray(y, float)
     if len(x) < 2 or np.ptp(x) == 0:
@@ -114,6 +155,10 @@ def piecewise_linear_fit(x, y, min_points: int = 3, force_break: bool = False,
                          alpha: float = 0.01, replicates: int = 999, seed: int = 0) -> PiecewiseFit:
     """Fit one line, or two lines split at the best breakpoint.
 
+    The break is kept only when a parametric bootstrap under the one-line
+    model gives ``p < alpha`` (an information criterion alone reported false
+    breaks for a quarter of noisy straight lines).
+
     Parameters
     ----------
     x, y : sequences of float
@@ -122,9 +167,22 @@ def piecewise_linear_fit(x, y, min_points: int = 3, force_break: bool = False,
         Fewest points in each segment.
     force_break : bool
         Report the best two-line fit even when it is not significant.
-    alpha, replicates, seed
-        Significance level of the break and the parametric bootstrap that
-        gives its p-value (stored as ``p_value``).
+    alpha : float
+        Significance level of the break.
+    replicates : int
+        Bootstrap replicates that give its p-value (stored as ``p_value``).
+    seed : int
+        Seed of the bootstrap.
+
+    Returns
+    -------
+    PiecewiseFit
+        One segment (no significant break) or two.
+
+    Raises
+    ------
+    InputError
+        When x and y differ in length, are not 1D, or hold non-finite values.
     """
     x = np.asarray(x, float)
     y = np.asarray(y, float)

@@ -10,6 +10,7 @@ settle within its limits.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 
 from .._version import __version__
@@ -18,6 +19,37 @@ from . import dem, image, pnm, raster, study
 
 GROUPS = (image, dem, raster, pnm, study)
 """Command groups, in the order ``voxperm --help`` lists them."""
+
+
+# library argument -> command-line option, where the two names differ in more than
+# the dashes; every other `name` in a message becomes --name
+FLAGS = {"percentile": "--size-percentile", "out_dir": "--out", "levels": "--refine",
+         "max_steps_per_stage": "--max-steps", "stresses_mpa": "--stress-mpa"}
+
+
+def cli_message(text: str) -> str:
+    """A library message for the command line: each `argument` becomes its option.
+
+    Library errors name the arguments of the Python functions in backticks
+    (``pass `voxel_size` in metres``); on the command line the same argument
+    is an option (``--voxel-size``).
+
+    Parameters
+    ----------
+    text : str
+        The message of a :class:`~voxperm.errors.VoxpermError`.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> cli_message("pass `voxel_size` in metres, or `percentile` 0..100")
+    'pass --voxel-size in metres, or --size-percentile 0..100'
+    """
+    return re.sub(r"`([a-z][a-z0-9_]*)`",
+                  lambda m: FLAGS.get(m.group(1), "--" + m.group(1).replace("_", "-")), text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,5 +85,5 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except VoxpermError as e:
-        print(f"voxperm: error: {e}", file=sys.stderr)
+        print(f"voxperm: error: {cli_message(str(e))}", file=sys.stderr)
         return e.exit_code

@@ -9,7 +9,13 @@ from ._common import say_error
 
 
 def register(sub) -> None:
-    """Add ``pack`` and ``compact`` to the subcommands ``sub``."""
+    """Add ``pack`` and ``compact`` to the subcommands ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommands of the ``voxperm`` parser.
+    """
     k = sub.add_parser("pack", help="DEM pluviation of spheres and clumps into a packing (HDF5)")
     k.add_argument("config", nargs="?", help="TOML configuration (default: the paper's homogeneous "
                    "case, 5000 spheres of 9 um)")
@@ -24,7 +30,7 @@ def register(sub) -> None:
     k.add_argument("--csv", help="also write the spheres/pebbles as x,y,z,r CSV")
     k.add_argument("--json", help="write run statistics as JSON")
     k.add_argument("--quiet", action="store_true", help="no progress bar")
-    k.set_defaults(func=cmd_pack)
+    k.set_defaults(func=_cmd_pack)
 
     c = sub.add_parser("compact", help="staged compaction of a packing by a servo-controlled wall")
     c.add_argument("packing", help="packing file from 'voxperm pack' (.h5)")
@@ -45,10 +51,10 @@ def register(sub) -> None:
     c.add_argument("--csv-dir", help="write each stage's spheres/pebbles as x,y,z,r CSV here")
     c.add_argument("--plot", help="PNG of inclination and porosity vs stress (needs the viz extra)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
-    c.set_defaults(func=cmd_compact)
+    c.set_defaults(func=_cmd_compact)
 
 
-def cmd_pack(args):
+def _cmd_pack(args):
     from ..dem.config import load_config
     from ..dem.packing import write_csv, write_packing
     from ..dem.pluviation import pluviate
@@ -111,7 +117,7 @@ def _stage_table(records, out):
               f"{r['steps']:7d} {r['seconds']:6.1f}", file=out)
 
 
-def cmd_compact(args):
+def _cmd_compact(args):
     from ..dem.compaction import CompactionConfig, compact, parse_stresses
     from ..dem.packing import read_packing
 

@@ -11,7 +11,13 @@ from ._common import add_read_options, axes_of, read
 
 
 def register(sub) -> None:
-    """Add ``solve`` and ``info`` to the subcommands ``sub``."""
+    """Add ``solve`` and ``info`` to the subcommands ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommands of the ``voxperm`` parser.
+    """
     s = sub.add_parser("solve", help="permeability along x, y, z by the MAC Stokes solver")
     s.add_argument("image", help=".h5/.hdf5, .npy/.npz, .tif/.tiff (or folder of slices), .raw")
     add_read_options(s)
@@ -37,7 +43,7 @@ def register(sub) -> None:
     s.add_argument("--resume", action="store_true",
                    help="reuse the axes already solved in --json OUT (written after every axis)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
-    s.set_defaults(func=cmd_solve)
+    s.set_defaults(func=_cmd_solve)
 
     i = sub.add_parser("info", help="shape, voxel size, porosity and percolation per axis")
     i.add_argument("image")
@@ -45,7 +51,7 @@ def register(sub) -> None:
     i.add_argument("--bc", default="walls", choices=("walls", "periodic"))
     i.add_argument("--json", help="write the summary as JSON to this file")
     i.add_argument("--stage", help="for a staged packing file: stage index or name")
-    i.set_defaults(func=cmd_info)
+    i.set_defaults(func=_cmd_info)
 
 
 
@@ -79,7 +85,7 @@ def _print_table(res, im, out):
     print(f"peak memory {res.peak_memory_mb:.0f} MB", file=out)
 
 
-def cmd_solve(args):
+def _cmd_solve(args):
     from ..stokes.axes import solve_axes
 
     im = read(args)
@@ -103,7 +109,7 @@ def cmd_solve(args):
     return 0
 
 
-def cmd_info_packing(args):
+def _cmd_info_packing(args):
     from ..dem.packing import read_packing
     from ..dem.pluviation import packing_stats
 
@@ -125,11 +131,11 @@ def cmd_info_packing(args):
     return 0
 
 
-def cmd_info(args):
+def _cmd_info(args):
     from ..porespace import AXES, summarize
 
     if is_packing_file(args.image):
-        return cmd_info_packing(args)
+        return _cmd_info_packing(args)
     im = read(args)
     vs = im.voxel_size
     print(f"image      {im.source}")

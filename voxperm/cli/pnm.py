@@ -8,7 +8,13 @@ from ._common import add_read_options, axes_of, read
 
 
 def register(sub) -> None:
-    """Add ``pnm`` and ``compare`` to the subcommands ``sub``."""
+    """Add ``pnm`` and ``compare`` to the subcommands ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommands of the ``voxperm`` parser.
+    """
     from ..pnm.network import DEFAULT_MODEL, SIZE_FACTOR_MODELS
 
     n = sub.add_parser("pnm", help="pore-network permeability (PoreSpy snow2 + OpenPNM; pnm extra)")
@@ -22,7 +28,7 @@ def register(sub) -> None:
     n.add_argument("--vtk", metavar="PREFIX",
                    help="write PREFIX_image.vti and PREFIX_network.vtp (with pore pressures) for ParaView")
     n.add_argument("--png", help="off-screen render of solid and network (pyvista, viz extra)")
-    n.set_defaults(func=cmd_pnm)
+    n.set_defaults(func=_cmd_pnm)
 
     m = sub.add_parser("compare", help="FD (MAC Stokes) and PNM on the same image: k, difference, "
                        "time, peak memory")
@@ -37,10 +43,10 @@ def register(sub) -> None:
     m.add_argument("--no-isolate", action="store_true",
                    help="run both methods in this process (peak memory then is the shared one)")
     m.add_argument("--json", help="write the comparison as JSON")
-    m.set_defaults(func=cmd_compare)
+    m.set_defaults(func=_cmd_compare)
 
 
-def cmd_pnm(args):
+def _cmd_pnm(args):
     from ..pnm import pnm_permeability
 
     im = read(args)
@@ -75,7 +81,7 @@ def cmd_pnm(args):
     return 0
 
 
-def cmd_compare(args):
+def _cmd_compare(args):
     from ..compare import compare
 
     im = read(args)

@@ -9,7 +9,13 @@ from ._common import axes_of
 
 
 def register(sub) -> None:
-    """Add ``rasterize`` and ``solve-packing`` to the subcommands ``sub``."""
+    """Add ``rasterize`` and ``solve-packing`` to the subcommands ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommands of the ``voxperm`` parser.
+    """
     r = sub.add_parser("rasterize", help="draw a packing (or a box of it) into a binary image (HDF5)")
     _add_raster_options(r)
     r.add_argument("--out", required=True, help="image file to write (.h5)")
@@ -19,7 +25,7 @@ def register(sub) -> None:
     r.add_argument("--no-geometric", action="store_true",
                    help="skip the geometric (exact) porosity of the box")
     r.add_argument("--json", help="write the summary as JSON")
-    r.set_defaults(func=cmd_rasterize)
+    r.set_defaults(func=_cmd_rasterize)
 
     sp = sub.add_parser("solve-packing", help="rasterise a packing at h, h/2, ... and solve: "
                         "permeability with its geometric (staircase) error estimate")
@@ -31,7 +37,7 @@ def register(sub) -> None:
     sp.add_argument("--rtol", type=float, default=1e-6, help="solver relative residual target")
     sp.add_argument("--json", help="write levels, k and the estimate as JSON")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
-    sp.set_defaults(func=cmd_solve_packing)
+    sp.set_defaults(func=_cmd_solve_packing)
 
 
 def _add_raster_options(p):
@@ -65,7 +71,7 @@ def _raster_kw(args):
                 draw=args.draw, scale=args.scale)
 
 
-def cmd_rasterize(args):
+def _cmd_rasterize(args):
     import warnings
 
     from ..raster.sample import image_packing, write_raster
@@ -103,7 +109,7 @@ def cmd_rasterize(args):
     return 0
 
 
-def cmd_solve_packing(args):
+def _cmd_solve_packing(args):
     from ..pipeline import solve_packing
 
     axes = axes_of(args.axis)

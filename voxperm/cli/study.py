@@ -7,7 +7,13 @@ from ._common import say_error
 
 
 def register(sub) -> None:
-    """Add ``study`` to the subcommands ``sub``."""
+    """Add ``study`` to the subcommands ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommands of the ``voxperm`` parser.
+    """
     st = sub.add_parser("study", help="the paper's study: pluviation, compaction, images, k along "
                         "x, y, z per stage, anisotropy fit, report")
     st.add_argument("config", help="study TOML (examples/paper_homogeneous.toml, paper_shenhu.toml)")
@@ -19,10 +25,10 @@ def register(sub) -> None:
     st.add_argument("--workers", type=int, help="LocalCluster workers (default: CPU count; 0: run "
                     "the tasks in this process, no Dask)")
     st.add_argument("--quiet", action="store_true", help="no progress bars")
-    st.set_defaults(func=cmd_study)
+    st.set_defaults(func=_cmd_study)
 
 
-def cmd_study(args):
+def _cmd_study(args):
     from ..study import load_study, run_study
 
     cfg = load_study(args.config, quick=args.quick)

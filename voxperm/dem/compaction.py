@@ -44,7 +44,43 @@ __all__ = ["CompactionConfig", "compact", "prepare", "stiffen_under_load", "run_
 
 @dataclass(frozen=True)
 class CompactionConfig:
-    """Options of a staged compaction (recorded in the stage file)."""
+    """Options of a staged compaction (recorded in the stage file).
+
+    Attributes
+    ----------
+    stresses_mpa : tuple of float
+        Target vertical stresses, increasing; a leading 0 records the
+        pluviated bed as stage 0.
+    youngs_modulus : float
+        Grain modulus E (Pa) of the loading stiffness ``kn = pi E r``
+        (default 70 GPa, quartz).
+    local_damping : float
+        Quasi-static local (non-viscous) damping coefficient.
+    density_scaling : float
+        Inertia scaling of the grains (1: none).
+    safety : float
+        Time step as a fraction of the critical one.
+    tolerance : float
+        Relative stress tolerance of a stage.
+    unbalanced_ratio : float
+        Unbalanced-force ratio below which a stage is at rest.
+    check_interval : int
+        Steps between two equilibrium checks.
+    max_steps_per_stage : int
+        Step limit of one stage.
+    gain : float
+        Servo gain factor alpha (``G = alpha A / (K dt)``).
+    vmax_per_step : float
+        Wall speed cap, in mean radii per step.
+    lateral_wall_friction : float
+        Friction of the lateral walls (0: a lubricated oedometer, no arching).
+    lateral : {'fixed', 'servo'}
+        Oedometric (fixed lateral walls) or isotropic (servo-controlled) loading.
+    ramp_steps : int
+        Relaxation steps per stiffness decade while stiffening.
+    gravity_ramp : bool
+        Raise gravity with the stiffness (see :func:`stiffen_under_load`).
+    """
 
     stresses_mpa: tuple = tuple(float(s) for s in range(17))
     youngs_modulus: float = 7.0e10
@@ -72,13 +108,40 @@ class CompactionConfig:
             raise InputError("tolerance must be in (0, 1)")
 
     def to_dict(self):
+        """The options as plain values (JSON).
+
+        Returns
+        -------
+        dict
+        """
         d = asdict(self)
         d["stresses_mpa"] = list(self.stresses_mpa)
         return d
 
 
 def parse_stresses(text: str):
-    """``"0:16:1"`` (start:stop:step, stop included) or ``"0,1,2,5"`` -> tuple of MPa."""
+    """Target stresses from text.
+
+    Parameters
+    ----------
+    text : str
+        ``"start:stop:step"`` (stop included; ``"a:b"`` steps by 1) or a list
+        ``"0,1,2,5"``, in MPa.
+
+    Returns
+    -------
+    tuple of float
+
+    Raises
+    ------
+    InputError
+        When the text is neither form, or the step is not positive.
+
+    Examples
+    --------
+    >>> parse_stresses("0:4:2")
+    (0.0, 2.0, 4.0)
+    """
     text = str(text).strip()
     try:
         if ":" in text:
@@ -116,10 +179,22 @@ def _settle(sim, steps, chunk=500):
 
 
 def prepare(pk, cfg: CompactionConfig, progress=None):
-    """Simulation ready for loading: the pluviated bed with a top wall just
-    above it (the 0 MPa state; grains still at the packing's stiffness).
+    """Simulation ready for loading: the pluviated bed with a top wall just above it.
 
-    ``pk`` is a :class:`voxperm.dem.packing.Packing`.
+    This is the 0 MPa state; the grains still have the packing's stiffness.
+
+    Parameters
+    ----------
+    pk : Packing
+        The pluviated bed (:class:`voxperm.dem.packing.Packing`).
+    cfg : CompactionConfig
+        Loading options (the lateral wall friction is set from them).
+    progress : callable, optional
+        Unused; kept for the signature of the other stage steps.
+
+    Returns
+    -------
+    Simulation
     """
     asm = pk.assembly
     walls = add_top_wall(pk.walls, _bed_top_asm(asm) + 0.05 * float(np.mean(asm.pebble_radius)))
@@ -150,6 +225,22 @@ def stiffen_under_load(sim, cfg: CompactionConfig, first_mpa, progress=None):
     gravity (x 4.8e5) and its removal loosened the imaged cube (porosity 0.5547
     -> 0.5561) and raised k_v by 4-5 % at the first loaded stage; without it
     the porosity fell to 0.5524 and k_v stayed at 216.8 -> 216.9 mD.
+
+    Parameters
+    ----------
+    sim : Simulation
+        The bed, with its top wall.
+    cfg : CompactionConfig
+        Target modulus, relaxation steps per decade, ``gravity_ramp``.
+    first_mpa : float
+        The first loaded stage's target stress.
+    progress : callable, optional
+        Called with a line of text after each decade.
+
+    Returns
+    -------
+    int
+        Steps taken.
     """
     req = (6.0 * sim.assembly.volume / np.pi) ** (1.0 / 3.0) / 2.0
     kn_target = np.pi * cfg.youngs_modulus * req
@@ -223,7 +314,27 @@ def _porosity(sim):
 
 
 def stage_record(sim, target_mpa, steps, seconds):
-    """Measures of the current state as a stage record (plain numbers)."""
+    """Measures of the current state as a stage record.
+
+    Parameters
+    ----------
+    sim : Simulation
+        The loaded bed.
+    target_mpa : float
+        The stage's target stress.
+    steps : int
+        Steps the stage took.
+    seconds : float
+        Wall time it took.
+
+    Returns
+    -------
+    dict
+        Plain numbers: wall and Love-Weber stresses, porosity of the sample
+        and of its interior, porosity profile, coordination number, mean
+        inclinations and fabric, mean and largest overlap ratios, stiffness,
+        steps, seconds, simulated time and time step.
+    """
     w = _top(sim)
     lw = love_weber_stress(sim)
     phi, phi_all, (zc, prof) = _porosity(sim)
@@ -248,8 +359,28 @@ def stage_record(sim, target_mpa, steps, seconds):
 
 
 def run_stage(sim, target_mpa, cfg: CompactionConfig):
-    """Load to ``target_mpa`` and hold until equilibrium.  Returns
-    ``(steps, converged)``."""
+    """Load to ``target_mpa`` and hold until equilibrium.
+
+    A stage ends when the wall stress is within ``cfg.tolerance`` of its target
+    and the unbalanced-force ratio below ``cfg.unbalanced_ratio`` at two
+    consecutive checks.
+
+    Parameters
+    ----------
+    sim : Simulation
+        The bed with its top wall.
+    target_mpa : float
+        Target stress (MPa).
+    cfg : CompactionConfig
+        Servo gain, speed cap, tolerances, step limit, lateral mode.
+
+    Returns
+    -------
+    steps : int
+        Steps taken.
+    converged : bool
+        False when the step limit came first.
+    """
     w = _top(sim)
     vmax = cfg.vmax_per_step * float(np.mean(sim.prad)) / sim.dt
     target = target_mpa * 1e6
@@ -310,7 +441,7 @@ def _finished_stages(path, cfg):
         return []
     with h5py.File(path, "r") as f:
         if f.attrs.get("format") != "voxperm-stages":
-            raise InputError(f"{path}: not a voxperm stage file; choose another --out")
+            raise InputError(f"{path}: not a voxperm stage file; choose another output file")
         old = json.loads(f.attrs.get("compaction", "{}"))
         mine = cfg.to_dict()
         defaults = CompactionConfig().to_dict()   # options added later count as their default
@@ -318,15 +449,46 @@ def _finished_stages(path, cfg):
                           if k not in ("stresses_mpa", "max_steps_per_stage")}
         if keep(old) != keep(mine):
             raise InputError(f"{path}: made with other compaction options; use the same options "
-                             "or another --out")
+                             "or another output file")
         if "stages" not in f:
             return []
         return [json.loads(f["stages"][n].attrs["stats"]) for n in sorted(f["stages"])]
 
 
 def compact(packing, cfg: CompactionConfig, out, resume=False, progress=True, on_stage=None):
-    """Run the staged loading of ``packing`` (a path or a Packing) into the
-    stage file ``out``.  Returns the list of stage records."""
+    """Run the staged loading of a packing into a stage file.
+
+    Each finished stage is written to ``/stages/NNN`` of ``out`` (copy, add,
+    rename), with its full state, so a resumed run continues after the last
+    finished stage and ends bit for bit where an uninterrupted one does.
+
+    Parameters
+    ----------
+    packing : str, Path or Packing
+        The pluviated bed.
+    cfg : CompactionConfig
+        Stresses and loading options.
+    out : str or Path
+        Stage file to write (replaced unless ``resume``).
+    resume : bool
+        Continue after the last stage in ``out`` (same options required).
+    progress : bool
+        Show a progress bar.
+    on_stage : callable, optional
+        Called with each stage record as it is finished.
+
+    Returns
+    -------
+    list of dict
+        One record per stage (see :func:`stage_record`); loaded stages carry
+        ``converged``.
+
+    Examples
+    --------
+    >>> from voxperm.dem.compaction import CompactionConfig, compact      # doctest: +SKIP
+    >>> records = compact("bed.h5", CompactionConfig(stresses_mpa=(0, 1, 4)), "stages.h5")  # doctest: +SKIP
+    >>> [round(r["porosity"], 3) for r in records]                       # doctest: +SKIP
+    """
     from .packing import Packing, read_packing, read_packing_group
 
     pk = packing if isinstance(packing, Packing) else read_packing(packing)

@@ -129,14 +129,31 @@ class PackConfig:
             raise ConfigError("at least one [[class]] is needed")
 
     def with_overrides(self, **kw) -> "PackConfig":
-        """A copy with CLI overrides: ``n_particles``, ``seed``, ``diameter``
-        (all classes get that fixed size), ``friction``."""
+        """A copy with a few settings replaced (what ``voxperm pack`` options change).
+
+        Parameters
+        ----------
+        **kw
+            ``n_particles``, ``seed``, ``max_time``, ``checkpoint_interval`` (any
+            field of the config), ``diameter`` (every class gets that fixed
+            volume-equivalent diameter, m) and ``friction`` (of the material).
+            None values are ignored.
+
+        Returns
+        -------
+        PackConfig
+
+        Raises
+        ------
+        ConfigError
+            When ``diameter`` is not positive.
+        """
         kw = {k: v for k, v in kw.items() if v is not None}
         cfg = self
         if "diameter" in kw:
             d = float(kw.pop("diameter"))
             if not d > 0:
-                raise ConfigError("--diameter must be positive")
+                raise ConfigError("`diameter` must be positive")
             cfg = replace(cfg, classes=tuple(replace(c, size=Distribution("fixed", value=d))
                                               for c in cfg.classes))
         if "friction" in kw:
@@ -145,6 +162,12 @@ class PackConfig:
         return replace(cfg, **kw)
 
     def to_dict(self) -> dict:
+        """The configuration as plain values (JSON; stored in packing files).
+
+        Returns
+        -------
+        dict
+        """
         m = self.material
         mat = dict(density=m.density, stiffness_ratio=m.stiffness_ratio, friction=m.friction,
                    rolling_friction=m.rolling_friction, restitution=m.restitution)
@@ -187,9 +210,20 @@ _LATER_KEYS = {"box": {"placement": "bounding_spheres"}}
 
 
 def with_later_defaults(d: dict) -> dict:
-    """A config dict (:meth:`PackConfig.to_dict`, as stored in files) with the
-    keys added after it was written set to their defaults, so a file written
-    before an option existed still matches a config that leaves it default."""
+    """A stored config dict with the keys added since it was written set to their defaults.
+
+    A file written before an option existed then still matches a config that
+    leaves that option at its default.
+
+    Parameters
+    ----------
+    d : dict
+        As written by :meth:`PackConfig.to_dict`.
+
+    Returns
+    -------
+    dict
+    """
     d = json.loads(json.dumps(d, default=float))   # a deep copy, as stored
     for sec, keys in _LATER_KEYS.items():
         if isinstance(d.get(sec), dict):
@@ -199,7 +233,24 @@ def with_later_defaults(d: dict) -> dict:
 
 
 def parse_config(data: dict, base_dir=None) -> PackConfig:
-    """A :class:`PackConfig` from a parsed TOML table (unknown keys are errors)."""
+    """A :class:`PackConfig` from a parsed TOML table.
+
+    Parameters
+    ----------
+    data : dict
+        The TOML document (see the module docstring for the keys).
+    base_dir : str or Path, optional
+        Folder that relative paths (pebble templates) are read from.
+
+    Returns
+    -------
+    PackConfig
+
+    Raises
+    ------
+    ConfigError
+        On an unknown key or a value out of range, naming the key.
+    """
     top = set(data) - set(_SECTIONS) - {"seed", "n_particles", "class"}
     if top:
         raise ConfigError(f"unknown top-level keys {sorted(top)}")
@@ -275,7 +326,30 @@ def parse_config(data: dict, base_dir=None) -> PackConfig:
 
 
 def load_config(path=None) -> PackConfig:
-    """Read a TOML file (``None``: the defaults, the paper's homogeneous case)."""
+    """Read a pluviation configuration.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A TOML file; None gives the defaults (the paper's homogeneous case,
+        5000 spheres of 9 µm in water).
+
+    Returns
+    -------
+    PackConfig
+
+    Raises
+    ------
+    ConfigError
+        When the file is missing, is not TOML, or holds a bad key or value.
+
+    Examples
+    --------
+    >>> from voxperm.dem.config import load_config
+    >>> cfg = load_config()
+    >>> cfg.n_particles, cfg.classes[0].shape
+    (5000, 'sphere')
+    """
     if path is None:
         return PackConfig()
     p = Path(path)

@@ -35,7 +35,17 @@ def _wrap(d, box, periodic):
 
 
 def box_volume(sim) -> float:
-    """Volume enclosed by the box walls (periodic axes: the period)."""
+    """Volume enclosed by the box walls (periodic axes: the period).
+
+    Parameters
+    ----------
+    sim : Simulation
+
+    Returns
+    -------
+    float
+        m³.
+    """
     lo, hi = sim.wall_box()
     return float(np.prod(hi - lo))
 
@@ -46,6 +56,18 @@ def love_weber_stress(sim, volume=None) -> np.ndarray:
     Sums over pebble-pebble and pebble-wall contacts, each force with its lever
     from the centre of the body it acts on.  ``volume`` defaults to the volume
     enclosed by the walls (:func:`box_volume`).
+
+    Parameters
+    ----------
+    sim : Simulation
+        The engine, after at least one force evaluation.
+    volume : float, optional
+        Averaging volume (m³).
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        Symmetric stress tensor (Pa).
     """
     V = box_volume(sim) if volume is None else float(volume)
     box = sim.hi - sim.lo
@@ -74,8 +96,31 @@ def _axes(quaternion):
 
 
 def inclinations(assembly, vertical=2):
-    """Per body: (long-axis inclination to the horizontal, plate inclination to
-    the horizontal), degrees; NaN for spheres."""
+    """Inclinations of every body's axes to the horizontal.
+
+    Parameters
+    ----------
+    assembly : Assembly
+        Bodies with their orientations.
+    vertical : int
+        The vertical axis (2 = z).
+
+    Returns
+    -------
+    long_axis : ndarray, shape (N,)
+        Inclination of the long axis *a* to the horizontal plane (degrees).
+    plate : ndarray, shape (N,)
+        Inclination of the plate plane (*a*-*b*) to the horizontal (degrees);
+        both NaN for spheres.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from voxperm.dem import Assembly, Material
+    >>> asm = Assembly.spheres([[0, 0, 0]], [1.0], Material(kn=1.0))
+    >>> [bool(np.isnan(v[0])) for v in inclinations(asm)]
+    [True, True]
+    """
     a, c = _axes(assembly.quaternion)
     long_inc = np.degrees(np.arcsin(np.clip(np.abs(a[:, vertical]), 0.0, 1.0)))
     plate_inc = np.degrees(np.arccos(np.clip(np.abs(c[:, vertical]), 0.0, 1.0)))
@@ -86,7 +131,18 @@ def inclinations(assembly, vertical=2):
 
 
 def orientation_fabric(vectors) -> np.ndarray:
-    """``<u u^T>`` of unit vectors (3 x 3, trace 1)."""
+    """Orientation fabric ``<u u^T>`` of unit vectors.
+
+    Parameters
+    ----------
+    vectors : array_like, shape (n, 3)
+        Unit vectors (e.g. long axes).
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        Trace 1; ``I/3`` for isotropic directions, zeros for no vectors.
+    """
     u = np.asarray(vectors, float)
     if len(u) == 0:
         return np.full((3, 3), np.nan)
@@ -95,7 +151,17 @@ def orientation_fabric(vectors) -> np.ndarray:
 
 
 def contact_fabric(sim) -> np.ndarray:
-    """Fabric tensor of the normals of the body-body contacts."""
+    """Fabric tensor of the normals of the body-body contacts.
+
+    Parameters
+    ----------
+    sim : Simulation
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        :func:`orientation_fabric` of the contact normals.
+    """
     return orientation_fabric(sim.pair_contacts()["normal"])
 
 
@@ -109,6 +175,20 @@ def fabric_summary(sim, bins=np.arange(0.0, 91.0, 5.0)) -> dict:
     ``mean_inclination_non_spherical_deg`` is the mean of the same measure over
     every non-spherical grain of every class (each grain counts once, so it is
     the class means weighted by their grain counts); None without such grains.
+
+    Parameters
+    ----------
+    sim : Simulation
+        The engine (its current state).
+    bins : array_like
+        Edges of the inclination histograms (degrees).
+
+    Returns
+    -------
+    dict
+        ``classes`` (per class name), ``mean_inclination_deg``,
+        ``mean_inclination_non_spherical_deg``, ``contact_fabric``,
+        ``coordination_number``.
     """
     asm = sim.assembly
     li, pi_ = inclinations(asm)

@@ -18,9 +18,31 @@ __all__ = ["interior_box", "porosity_in_box", "porosity_profile", "cell_spheres"
 
 
 def interior_box(lo, hi, surface, margin, periodic=(False, False, False)):
-    """The part of the bed at least ``margin`` from walls, floor and surface
-    (no lateral margin on periodic axes).  Returns ``(blo, bhi)`` or raises
-    ValueError when nothing is left."""
+    """The part of the bed at least ``margin`` from walls, floor and surface.
+
+    There is no lateral margin on periodic axes.
+
+    Parameters
+    ----------
+    lo, hi : array_like, shape (3,)
+        The box between the walls (or the period).
+    surface : float
+        Height of the free surface (or of the top wall).
+    margin : float
+        Distance to keep (m).
+    periodic : sequence of 3 bool
+        Periodic axes.
+
+    Returns
+    -------
+    blo, bhi : ndarray, shape (3,)
+        Corners of the interior box.
+
+    Raises
+    ------
+    InputError
+        When nothing is left.
+    """
     blo = np.array(lo, float).copy()
     bhi = np.array(hi, float).copy()
     for a in range(2):
@@ -77,7 +99,24 @@ def _pore_image(xyzr, blo, bhi, h):
 
 
 def porosity_in_box(xyzr, blo, bhi, voxels_per_diameter: int = 12, max_voxels: int = 8_000_000):
-    """Porosity of the box [blo, bhi] (spheres and pebbles as rows x, y, z, r)."""
+    """Porosity of the box ``[blo, bhi]`` on a voxel grid.
+
+    Parameters
+    ----------
+    xyzr : array_like, shape (n, 4)
+        Spheres and pebbles (x, y, z, r), metres.
+    blo, bhi : array_like, shape (3,)
+        Corners of the box.
+    voxels_per_diameter : int
+        Voxels across the smallest pebble (the grid error is below 0.5 % of
+        porosity at 12).
+    max_voxels : int
+        Cap on the grid size (the voxels grow beyond it).
+
+    Returns
+    -------
+    float
+    """
     h = 2.0 * float(np.min(np.asarray(xyzr)[:, 3])) / voxels_per_diameter
     vol = np.prod(np.asarray(bhi) - np.asarray(blo))
     h = max(h, (vol / max_voxels) ** (1.0 / 3.0))
@@ -89,7 +128,24 @@ def porosity_profile(xyzr, lo, hi, bins: int = 50, voxels_per_diameter: int = 8,
                      max_voxels: int = 8_000_000):
     """Porosity of horizontal slabs from ``lo[2]`` to ``hi[2]``.
 
-    Returns ``(z_centres, porosity)``.
+    Parameters
+    ----------
+    xyzr : array_like, shape (n, 4)
+        Spheres and pebbles (x, y, z, r), metres.
+    lo, hi : array_like, shape (3,)
+        The box.
+    bins : int
+        Number of slabs.
+    voxels_per_diameter : int
+        Voxels across the smallest pebble.
+    max_voxels : int
+        Cap on the grid size.
+
+    Returns
+    -------
+    z : ndarray, shape (bins,)
+        Slab centres (m).
+    porosity : ndarray, shape (bins,)
     """
     h = 2.0 * float(np.min(np.asarray(xyzr)[:, 3])) / voxels_per_diameter
     vol = np.prod(np.asarray(hi) - np.asarray(lo))
@@ -106,6 +162,19 @@ def porosity_profile(xyzr, lo, hi, bins: int = 50, voxels_per_diameter: int = 8,
 
 @dataclass
 class BedMeasure:
+    """The free surface and the interior porosity of a bed.
+
+    Attributes
+    ----------
+    surface : float
+        Height of the free surface (m).
+    margin : float
+        Distance kept from walls, floor and surface (m).
+    box_lo, box_hi : ndarray, shape (3,)
+        The interior box measured.
+    porosity : float
+        Its porosity.
+    """
     surface: float
     margin: float
     box_lo: np.ndarray
@@ -114,8 +183,24 @@ class BedMeasure:
 
 
 def measure_bed(xyzr, lo, hi, periodic=(False, False, False), margin=None) -> BedMeasure:
-    """Free surface and porosity of the bed interior (``margin`` default: two
-    of the largest grain diameters, the reach of the wall-ordering effect)."""
+    """Free surface and porosity of the bed interior.
+
+    Parameters
+    ----------
+    xyzr : array_like, shape (n, 4)
+        Spheres and pebbles (x, y, z, r), metres.
+    lo, hi : array_like, shape (3,)
+        The box (floor at ``lo[2]``).
+    periodic : sequence of 3 bool
+        Periodic axes (grains are wrapped and imaged).
+    margin : float, optional
+        Distance kept from walls, floor and surface; default two of the largest
+        grain diameters, the reach of the wall-ordering effect.
+
+    Returns
+    -------
+    BedMeasure
+    """
     xyzr = np.asarray(xyzr, float)
     if margin is None:
         margin = 4.0 * float(np.max(xyzr[:, 3]))
@@ -126,8 +211,38 @@ def measure_bed(xyzr, lo, hi, periodic=(False, False, False), margin=None) -> Be
 
 
 def terminal_velocity(weight, diameter, fluid_density, viscosity, iterations: int = 60):
-    """Settling speed with Stokes drag and the Schiller-Naumann correction
-    (the drag law of the engine): solves ``W = 3 pi mu d v (1 + 0.15 Re^0.687)``."""
+    """Settling speed with Stokes drag and the Schiller-Naumann correction.
+
+    The drag law of the engine: solves ``W = 3 pi mu d v (1 + 0.15 Re^0.687)``
+    by fixed-point iteration.
+
+    Parameters
+    ----------
+    weight : float or array_like
+        Submerged weight (N).
+    diameter : float or array_like
+        Drag diameter (m).
+    fluid_density : float
+        kg/m³.
+    viscosity : float
+        Pa s.
+    iterations : int
+        Fixed-point iterations.
+
+    Returns
+    -------
+    float or ndarray
+        m/s.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d, mu = 9e-6, 1e-3                       # a 9 µm quartz grain in water
+    >>> w = (2650 - 1000) * 9.81 * np.pi / 6 * d ** 3
+    >>> v = terminal_velocity(w, d, 1000.0, mu)
+    >>> bool(abs(v / ((2650 - 1000) * 9.81 * d ** 2 / (18 * mu)) - 1) < 1e-3)   # Stokes' law
+    True
+    """
     W = np.asarray(weight, float)
     d = np.asarray(diameter, float)
     v = W / (3 * np.pi * viscosity * d)

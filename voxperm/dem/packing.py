@@ -217,6 +217,12 @@ def read_packing(path, stage=None) -> Packing:
     ------
     PackingError
         When the file is missing, not a packing, or has no such stage.
+
+    Examples
+    --------
+    >>> pk = read_packing("data/shenhu_quick_packing.h5")      # from the repository root
+    >>> pk.assembly.n_bodies, pk.periodic.tolist()
+    (300, [True, True, False])
     """
     with open_packing_group(path, stage) as (g, label):
         return read_packing_group(g, label)

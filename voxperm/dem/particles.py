@@ -59,6 +59,18 @@ class Material:
             raise InputError("friction, rolling_friction and stiffness_ratio must be >= 0")
 
     def normal_stiffness(self, radius):
+        """Normal contact stiffness of particles of the given radii.
+
+        Parameters
+        ----------
+        radius : float or array_like
+            Volume-equivalent radii (m).
+
+        Returns
+        -------
+        ndarray
+            ``kn`` when it is set, else ``pi * E * r`` (N/m).
+        """
         r = np.asarray(radius, float)
         if self.kn is not None:
             return np.full(r.shape, float(self.kn))
@@ -75,9 +87,21 @@ def _spread_bits(v):
 
 
 def spatial_order(positions, cell):
-    """Permutation putting points in Morton (z-curve) order of cells of edge
-    ``cell``: neighbours in space get nearby indices, so the force loops read
-    memory mostly in order (a 50k-grain bed runs ~1.5x faster sorted)."""
+    """Permutation putting points in Morton (z-curve) order of cells of edge ``cell``.
+
+    Neighbours in space get nearby indices, so the force loops read memory
+    mostly in order (a 50k-grain bed runs about 1.5x faster sorted).
+
+    Parameters
+    ----------
+    positions : array_like, shape (n, 3)
+    cell : float
+        Cell edge (m).
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+    """
     p = np.asarray(positions, float)
     if len(p) == 0:
         return np.zeros(0, np.int64)
@@ -88,7 +112,19 @@ def spatial_order(positions, cell):
 
 
 def random_quaternions(n, rng):
-    """Uniformly distributed random orientations (Shoemake 1992)."""
+    """Uniformly distributed random orientations (Shoemake 1992).
+
+    Parameters
+    ----------
+    n : int
+        How many.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    ndarray, shape (n, 4)
+        Unit quaternions (w, x, y, z) with w >= 0.
+    """
     u1, u2, u3 = rng.random((3, n))
     a = np.sqrt(1 - u1)
     b = np.sqrt(u1)
@@ -105,6 +141,19 @@ def flat_quaternions(n, rng, max_tilt_deg=30.0):
     The azimuth is uniform; the tilt is uniform in ``[0, max_tilt_deg]`` about
     a random horizontal axis.  With ``max_tilt_deg = 0`` every plate is
     horizontal.
+
+    Parameters
+    ----------
+    n : int
+        How many.
+    rng : numpy.random.Generator
+    max_tilt_deg : float
+        Largest tilt of the short axis from the vertical (degrees).
+
+    Returns
+    -------
+    ndarray, shape (n, 4)
+        Unit quaternions (w, x, y, z) with w >= 0.
     """
     psi = 2 * np.pi * rng.random(n)                   # azimuth about z
     theta = np.radians(float(max_tilt_deg)) * rng.random(n)
@@ -167,7 +216,31 @@ class Assembly:
                     class_names=None, materials=None):
         """Bodies from a list of :class:`~voxperm.dem.shapes.Shape` (one per body).
 
-        ``material`` applies to all bodies, or ``materials`` gives one per body.
+        Parameters
+        ----------
+        shapes : sequence of Shape
+            One per body (pebbles in the body frame, mass properties).
+        positions : array_like, shape (N, 3)
+            Centres of mass (m).
+        quaternions : array_like, shape (N, 4), optional
+            Orientations (w, x, y, z), body to world; default identity.
+        material : Material, optional
+            Material of all bodies.
+        shape_class : array_like of int, optional
+            Class index of each body (default 0).
+        class_names : list of str, optional
+            Names of the classes.
+        materials : sequence of Material, optional
+            One material per body instead of ``material``.
+
+        Returns
+        -------
+        Assembly
+
+        Raises
+        ------
+        InputError
+            When no material is given.
         """
         shapes = list(shapes)
         n = len(shapes)
@@ -208,7 +281,26 @@ class Assembly:
 
     @classmethod
     def spheres(cls, centers, radii, material):
-        """Assembly of spheres (``radii`` scalar or per sphere)."""
+        """Assembly of spheres.
+
+        Parameters
+        ----------
+        centers : array_like, shape (N, 3)
+            Centres (m).
+        radii : float or array_like, shape (N,)
+            Radii (m).
+        material : Material
+
+        Returns
+        -------
+        Assembly
+
+        Examples
+        --------
+        >>> asm = Assembly.spheres([[0, 0, 0], [1e-5, 0, 0]], 5e-6, Material(kn=0.03))
+        >>> asm.n_bodies, asm.spheres_xyzr().shape
+        (2, (2, 4))
+        """
         from .shapes import sphere
         c = np.asarray(centers, float).reshape(-1, 3)
         r = np.broadcast_to(np.asarray(radii, float), (len(c),))
@@ -228,21 +320,43 @@ class Assembly:
         return np.repeat(np.arange(self.n_bodies), np.diff(self.pebble_start))
 
     def pebble_positions(self) -> np.ndarray:
-        """World positions of all pebbles (M, 3)."""
+        """World positions of all pebbles.
+
+        Returns
+        -------
+        ndarray, shape (M, 3)
+        """
         R = quat_to_matrix(self.quaternion)
         b = self.pebble_body
         return self.position[b] + np.einsum("mij,mj->mi", R[b], self.pebble_offset)
 
     def spheres_xyzr(self) -> np.ndarray:
-        """All spheres and pebbles as rows x, y, z, r (for CSV and rasterisation)."""
+        """All spheres and pebbles as rows x, y, z, r (for CSV and rasterisation).
+
+        Returns
+        -------
+        ndarray, shape (M, 4)
+        """
         return np.column_stack([self.pebble_positions(), self.pebble_radius])
 
     def axes_world(self) -> np.ndarray:
-        """Body axes in the space frame (N, 3, 3): column k is body axis k
-        (0 = long axis a, 2 = short axis c)."""
+        """Body axes in the space frame.
+
+        Returns
+        -------
+        ndarray, shape (N, 3, 3)
+            Column k is body axis k (0 = long axis a, 2 = short axis c).
+        """
         return quat_to_matrix(self.quaternion)
 
     def bounding_radius(self) -> np.ndarray:
+        """Radius of each body's bounding sphere about its centre of mass.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            The largest ``|offset| + r`` over the body's pebbles (m).
+        """
         out = np.empty(self.n_bodies)
         for b in range(self.n_bodies):
             s, e = self.pebble_start[b], self.pebble_start[b + 1]
@@ -250,7 +364,17 @@ class Assembly:
         return out
 
     def subset(self, keep) -> "Assembly":
-        """A new assembly with the bodies selected by a boolean mask or indices."""
+        """A new assembly with some of the bodies.
+
+        Parameters
+        ----------
+        keep : array_like of bool or int
+            Boolean mask or indices of the bodies to keep.
+
+        Returns
+        -------
+        Assembly
+        """
         idx = np.arange(self.n_bodies)[keep]
         counts = np.diff(self.pebble_start)[idx]
         start = np.zeros(len(idx) + 1, np.int64)

@@ -2,19 +2,37 @@
 
 from __future__ import annotations
 
-from ..errors import InputError
+from ..errors import MissingDependencyError
 
 __all__ = ["plot_stages"]
 
 
 def plot_stages(records, path):
-    """Mean inclination per class and porosity against the stage stress (PNG)."""
+    """Mean inclination per class and porosity against the stage stress (PNG).
+
+    Parameters
+    ----------
+    records : list of dict
+        Stage records of :func:`voxperm.dem.compaction.compact`.
+    path : str or Path
+        The PNG to write.
+
+    Returns
+    -------
+    str
+        ``path``.
+
+    Raises
+    ------
+    MissingDependencyError
+        Without matplotlib (the ``viz`` extra).
+    """
     try:
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise InputError("plotting needs matplotlib: pip install -e '.[viz]'") from None
+        raise MissingDependencyError("plotting needs matplotlib: pip install -e '.[viz]'") from None
     s = [r["stress_mpa"] for r in records]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
     names = sorted({k for r in records for k in r.get("mean_inclination_deg", {})})

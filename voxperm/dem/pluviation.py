@@ -147,6 +147,26 @@ def release_assembly(cfg: PackConfig, rng=None):
     several times lower and the fall correspondingly shorter.
 
     Returns ``(assembly, zone_top)``.
+
+    Parameters
+    ----------
+    cfg : PackConfig
+        Grain classes, box and release zone.
+    rng : numpy.random.Generator, optional
+        Default: seeded by ``cfg.seed``.
+
+    Returns
+    -------
+    assembly : Assembly
+        The grains at rest in the release zone.
+    zone_top : float
+        Height of the top of the zone (m).
+
+    Raises
+    ------
+    InputError
+        When the largest grain does not fit the box, or the grains cannot be
+        placed in the zone.
     """
     rng = np.random.default_rng(cfg.seed) if rng is None else rng
     cls_idx, shapes = sample_grains(cfg.classes, cfg.n_particles, rng, base_dir=cfg.base_dir)
@@ -176,8 +196,21 @@ def release_assembly(cfg: PackConfig, rng=None):
 
 
 def make_simulation(cfg: PackConfig, asm: Assembly, zone_top: float) -> Simulation:
-    """The simulation of a pluviation: floor at z = 0, lateral walls (or
-    periodic x, y), open top."""
+    """The simulation of a pluviation: floor at z = 0, lateral walls (or periodic x, y), open top.
+
+    Parameters
+    ----------
+    cfg : PackConfig
+        Box, fluid, integration settings.
+    asm : Assembly
+        The released grains.
+    zone_top : float
+        Top of the release zone (m); the box reaches above it.
+
+    Returns
+    -------
+    Simulation
+    """
     lx, ly = cfg.box_size
     per = (cfg.periodic, cfg.periodic, False)
     lo = np.zeros(3)
@@ -201,8 +234,21 @@ def _reference_ke(sim: Simulation, cfg: PackConfig) -> float:
 
 @dataclass
 class PluviationResult:
-    """Outcome of :func:`pluviate`: the settled assembly, the simulation, the
-    per-interval log and summary statistics."""
+    """Outcome of :func:`pluviate`.
+
+    Attributes
+    ----------
+    assembly : Assembly
+        The grains where the run stopped.
+    simulation : Simulation
+        The engine, for further steps or :func:`pack_stats`.
+    settled : bool
+        Whether the stop criteria were met.
+    log : list of dict
+        One record per check interval (energies, contacts, ratios).
+    stats : dict
+        :func:`pack_stats` of the final state, with ``settled`` and ``seed``.
+    """
 
     assembly: Assembly
     simulation: Simulation
@@ -226,8 +272,27 @@ def _log_line(sim, ke_ref, wall_s):
 
 
 def pack_stats(sim: Simulation, cfg: PackConfig | None = None, seconds=None, steps=None) -> dict:
-    """Summary of a packing state: counts, porosity of the bed interior,
-    coordination, and the run's cost."""
+    """Summary of a packing state.
+
+    Parameters
+    ----------
+    sim : Simulation
+        The engine (its current state).
+    cfg : PackConfig, optional
+        With it, the porosity is measured from the floor at z = 0 and the
+        Stokes number and terminal velocity of the grains are added.
+    seconds : float, optional
+        Wall time of the run.
+    steps : int, optional
+        Steps of the run.
+
+    Returns
+    -------
+    dict
+        Counts (per class), porosity of the bed interior, its surface and
+        margin, coordination numbers, unbalanced-force ratio, largest overlap
+        ratio, lost grains, the run's cost, simulated time and time step.
+    """
     asm = sim.assembly
     xyzr = asm.spheres_xyzr()
     lo, hi = sim.lo.copy(), sim.hi.copy()
@@ -295,13 +360,31 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
 
     Parameters
     ----------
-    cfg : :class:`~voxperm.dem.config.PackConfig`.
-    progress : show a tqdm bar.
-    checkpoint : path of the checkpoint file (HDF5), written every
-        ``cfg.checkpoint_interval`` wall seconds at a check boundary; None = off.
-    resume : continue from ``checkpoint`` if it exists (bit-for-bit the same as
-        an uninterrupted run).
-    on_checkpoint : optional callback ``f(sim, log)`` after each checkpoint.
+    cfg : PackConfig
+        The configuration (:func:`~voxperm.dem.config.load_config`).
+    progress : bool
+        Show a tqdm bar.
+    checkpoint : str or Path, optional
+        Checkpoint file (HDF5), written every ``cfg.checkpoint_interval`` wall
+        seconds at a check boundary; None: no checkpoints.
+    resume : bool
+        Continue from ``checkpoint`` if it exists (bit for bit the same as an
+        uninterrupted run).
+    on_checkpoint : callable, optional
+        Called as ``f(sim, log)`` after each checkpoint.
+
+    Returns
+    -------
+    PluviationResult
+        ``settled`` is False when ``cfg.max_time`` came first.
+
+    Examples
+    --------
+    >>> from voxperm.dem.config import load_config
+    >>> cfg = load_config().with_overrides(n_particles=60, max_time=0.02)
+    >>> res = pluviate(cfg, progress=False)
+    >>> res.stats["n_particles"], res.stats["lost_particles"]
+    (60, 0)
     """
     from .packing import read_checkpoint, write_checkpoint
 

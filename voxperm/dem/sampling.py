@@ -43,7 +43,30 @@ class Distribution:
 
     @classmethod
     def parse(cls, spec, what="value"):
-        """From a number (fixed) or a dict like ``{distribution = "uniform", min = .., max = ..}``."""
+        """A distribution from a config value.
+
+        Parameters
+        ----------
+        spec : float or dict or Distribution
+            A number (fixed) or a table like ``{distribution = "uniform", min = ..,
+            max = ..}``.
+        what : str
+            Named in error messages (the config key).
+
+        Returns
+        -------
+        Distribution
+
+        Raises
+        ------
+        InputError
+            On another type, an unknown key or missing parameters.
+
+        Examples
+        --------
+        >>> Distribution.parse({"distribution": "uniform", "min": 4e-6, "max": 8e-6}).kind
+        'uniform'
+        """
         if isinstance(spec, (int, float)):
             return cls("fixed", value=float(spec))
         if not isinstance(spec, dict):
@@ -59,6 +82,18 @@ class Distribution:
         return out
 
     def check(self, what="value"):
+        """Check that the parameters of the distribution are complete and consistent.
+
+        Parameters
+        ----------
+        what : str
+            Named in error messages.
+
+        Raises
+        ------
+        InputError
+            For an unknown kind, a missing parameter, or ``min > max``.
+        """
         need = {"fixed": ("value",), "uniform": ("min", "max"), "normal": ("mean", "std"),
                 "lognormal": ("median", "sigma")}
         if self.kind not in need:
@@ -70,6 +105,23 @@ class Distribution:
             raise InputError(f"{what}: min > max")
 
     def sample(self, rng, n):
+        """Draw values (truncated to ``[min, max]`` by rejection where bounds are set).
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+        n : int
+            How many.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+
+        Raises
+        ------
+        InputError
+            When the bounds reject nearly every draw.
+        """
         if self.kind == "fixed":
             return np.full(n, self.value)
         if self.kind == "uniform":
@@ -93,6 +145,12 @@ class Distribution:
         raise InputError("truncation bounds reject nearly every draw; widen min/max")
 
     def to_dict(self):
+        """The distribution as a config table.
+
+        Returns
+        -------
+        dict
+        """
         return {k: v for k, v in (("distribution", self.kind), ("value", self.value),
                                   ("min", self.min), ("max", self.max), ("mean", self.mean),
                                   ("std", self.std), ("median", self.median),
@@ -142,6 +200,12 @@ class GrainClass:
             raise InputError(f"class {self.name!r}: max_tilt_deg must be within 0..90 degrees")
 
     def to_dict(self):
+        """The class as a config table.
+
+        Returns
+        -------
+        dict
+        """
         d = dict(name=self.name, fraction=self.fraction, shape=self.shape,
                  size=self.size.to_dict(), n_pebbles=self.n_pebbles)
         if self.shape == "ellipsoid":
@@ -156,7 +220,30 @@ class GrainClass:
 
 
 def class_counts(fractions, n):
-    """Integer counts with the given number fractions (largest remainder)."""
+    """Integer counts with the given number fractions (largest remainder).
+
+    Parameters
+    ----------
+    fractions : sequence of float
+        Number fractions (need not sum to 1).
+    n : int
+        Total count.
+
+    Returns
+    -------
+    ndarray of int
+        Counts summing to ``n``.
+
+    Raises
+    ------
+    InputError
+        When the fractions sum to zero.
+
+    Examples
+    --------
+    >>> class_counts([0.45, 0.2, 0.35], 10).tolist()
+    [5, 2, 3]
+    """
     f = np.asarray(fractions, float)
     if f.sum() <= 0:
         raise InputError("class fractions sum to zero")
@@ -169,10 +256,33 @@ def class_counts(fractions, n):
 
 
 def sample_grains(classes, n, rng, resolution: int = 48, base_dir=None):
-    """Draw ``n`` grains.
+    """Draw ``n`` grains of the given classes.
 
-    Returns ``(class_index (n,), shapes (list of Shape))`` in random order.
-    Ratios are drawn to :data:`RATIO_STEP` so clump templates are shared.
+    Ratios are drawn to :data:`RATIO_STEP` so that clump templates are shared.
+
+    Parameters
+    ----------
+    classes : sequence of GrainClass
+        The classes with their fractions, shapes and distributions.
+    n : int
+        Number of grains.
+    rng : numpy.random.Generator
+    resolution : int
+        Voxels across a clump for its mass properties.
+    base_dir : str or Path, optional
+        Folder that template files are read from.
+
+    Returns
+    -------
+    class_index : ndarray of int, shape (n,)
+        Class of each grain, in random order.
+    shapes : list of Shape
+        One per grain.
+
+    Raises
+    ------
+    InputError
+        When a size distribution gives non-positive diameters.
     """
     classes = list(classes)
     counts = class_counts([c.fraction for c in classes], n)

@@ -19,8 +19,19 @@ __all__ = ["set_servo", "wall_area", "wall_stress", "add_top_wall"]
 
 
 def wall_area(sim, w) -> float:
-    """Area of wall ``w`` of a box: the product of the box extents (walls or
-    periods) across its normal."""
+    """Area of a wall of the box: the product of the box extents across its normal.
+
+    Parameters
+    ----------
+    sim : Simulation
+    w : int
+        Wall index.
+
+    Returns
+    -------
+    float
+        m² (periodic extents are the periods).
+    """
     a = int(np.argmax(np.abs(sim.walls.normal[w])))
     lo, hi = sim.wall_box()
     ext = hi - lo
@@ -28,9 +39,36 @@ def wall_area(sim, w) -> float:
 
 
 def set_servo(sim, wall, target_pa, alpha=0.5, vmax=None, on=True):
-    """Drive wall ``wall`` (index or name) to ``target_pa``.
+    """Drive a wall to a target stress.
 
-    ``vmax`` defaults to 1e-4 mean pebble radii per time step.
+    The control law itself (in the time loop, ``_stepper.servo_walls``) is
+    ``v = G (e + I / 50)`` with ``e = target - measured``, ``G = alpha A / (K dt)``
+    (``K`` the summed stiffness of the wall's contacts) and the speed capped at
+    ``vmax``.
+
+    Parameters
+    ----------
+    sim : Simulation
+    wall : int or str
+        Wall index or name (``"z+"``).
+    target_pa : float
+        Target stress (Pa, compression positive).
+    alpha : float
+        Gain factor.
+    vmax : float, optional
+        Speed cap (m/s); default 1e-4 mean pebble radii per time step.
+    on : bool
+        Switch the servo on (False stops the wall).
+
+    Returns
+    -------
+    int
+        The wall index.
+
+    Raises
+    ------
+    InputError
+        For a negative target.
     """
     w = sim.walls.index(wall) if isinstance(wall, str) else int(wall)
     if not target_pa >= 0:
@@ -50,14 +88,44 @@ def set_servo(sim, wall, target_pa, alpha=0.5, vmax=None, on=True):
 
 
 def wall_stress(sim, wall) -> float:
-    """Stress on a wall (Pa, compression positive) from the last step."""
+    """Stress on a wall from the last step.
+
+    Parameters
+    ----------
+    sim : Simulation
+    wall : int or str
+        Wall index or name.
+
+    Returns
+    -------
+    float
+        Pa, compression positive.
+    """
     w = sim.walls.index(wall) if isinstance(wall, str) else int(wall)
     f = sim.wf[:, w].sum(axis=0) @ sim.walls.normal[w]
     return float(-f / wall_area(sim, w))
 
 
 def add_top_wall(walls, z, name="z+"):
-    """A copy of ``walls`` with a horizontal wall at height ``z`` facing down."""
+    """A copy of ``walls`` with a horizontal wall at height ``z`` facing down.
+
+    Parameters
+    ----------
+    walls : Walls
+    z : float
+        Height of the new wall (m).
+    name : str
+        Its name.
+
+    Returns
+    -------
+    Walls
+
+    Raises
+    ------
+    InputError
+        When a wall of that name exists.
+    """
     from .simulation import Walls
     if name in walls.names:
         raise InputError(f"there is already a wall {name!r}")

@@ -72,7 +72,22 @@ class Shape:
 
 
 def sphere(radius: float) -> Shape:
-    """A single sphere (exact mass properties)."""
+    """A single sphere (exact mass properties).
+
+    Parameters
+    ----------
+    radius : float
+        m.
+
+    Returns
+    -------
+    Shape
+
+    Raises
+    ------
+    InputError
+        For a radius that is not positive.
+    """
     r = float(radius)
     if not r > 0:
         raise InputError(f"sphere radius must be positive, got {radius}")
@@ -83,7 +98,27 @@ def sphere(radius: float) -> Shape:
 
 
 def ellipsoid_inertia(a: float, b: float, c: float):
-    """Volume and principal moments per unit density of a solid ellipsoid."""
+    """Volume and principal moments per unit density of a solid ellipsoid.
+
+    Parameters
+    ----------
+    a, b, c : float
+        Semi-axes (m).
+
+    Returns
+    -------
+    volume : float
+        ``4/3 pi a b c``.
+    moments : ndarray, shape (3,)
+        ``V (b² + c²) / 5`` and the two others, about the a, b and c axes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> v, m = ellipsoid_inertia(1.0, 1.0, 1.0)      # the unit sphere: 2/5 m r²
+    >>> bool(np.isclose(v, 4 * np.pi / 3)), bool(np.allclose(m, 0.4 * v))
+    (True, True)
+    """
     v = 4.0 / 3.0 * np.pi * a * b * c
     return v, np.array([v * (b * b + c * c) / 5.0, v * (a * a + c * c) / 5.0,
                         v * (a * a + b * b) / 5.0])
@@ -127,21 +162,33 @@ def ellipsoid_clump(a: float, b: float, c: float, n_pebbles: int = 20,
 
     Parameters
     ----------
-    a, b, c : semi-axes (m); sorted internally, so any order is accepted.
-    n_pebbles : number of pebbles.  Plates need several across their width:
-        about ``3 a / c`` or more keeps the surface within ~10 % of the
-        ellipsoid's.
-    resolution : voxels along the longest dimension for the mass integration.
-    fit : ``"volume"`` (default) grows every inscribed pebble by the same
-        amount so the union has the ellipsoid's volume (the bumps then straddle
-        the true surface and mass and moments match within a few per cent from
-        ~20 pebbles on); ``"inscribed"`` keeps the maximal inscribed balls (the
-        clump lies inside the ellipsoid and is lighter).
+    a, b, c : float
+        Semi-axes (m); sorted internally, so any order is accepted.
+    n_pebbles : int
+        Number of pebbles.  Plates need several across their width: about
+        ``3 a / c`` or more keeps the surface within ~10 % of the ellipsoid's.
+    resolution : int
+        Voxels along the longest dimension for the mass integration.
+    fit : {'volume', 'inscribed'}
+        ``"volume"`` grows every inscribed pebble by the same amount so the union
+        has the ellipsoid's volume (the bumps then straddle the true surface, and
+        mass and moments match within a few per cent from ~20 pebbles on);
+        ``"inscribed"`` keeps the maximal inscribed balls (the clump lies inside
+        the ellipsoid and is lighter).
+
+    Returns
+    -------
+    Shape
+
+    Raises
+    ------
+    InputError
+        For semi-axes that are not positive, ``n_pebbles < 1`` or an unknown ``fit``.
 
     Notes
     -----
-    Templates are cached by their shape ratios (to 1e-6) and scaled, so a
-    sample with repeated shapes computes each only once.
+    Templates are cached by their shape ratios (to 1e-6) and scaled, so a sample
+    with repeated shapes computes each only once.
     """
     a, b, c = sorted((float(a), float(b), float(c)), reverse=True)
     if not c > 0:
@@ -186,11 +233,31 @@ def _unit_clump(b, c, n, resolution, fit):
 
 
 def mass_properties(offsets, radii, resolution: int = 48):
-    """Volume, centre of mass and inertia tensor (per unit density) of a union
-    of balls, by voxel integration with ``resolution`` voxels along its longest
-    bounding-box edge.
+    """Volume, centre of mass and inertia tensor (per unit density) of a union of balls.
 
-    Returns ``(volume, com (3,), inertia (3, 3))``.
+    By voxel integration with ``resolution`` voxels along the longest edge of
+    the union's bounding box.
+
+    Parameters
+    ----------
+    offsets : array_like, shape (m, 3)
+        Ball centres.
+    radii : array_like, shape (m,)
+        Ball radii.
+    resolution : int
+        Voxels along the longest bounding-box edge.
+
+    Returns
+    -------
+    volume : float
+    com : ndarray, shape (3,)
+    inertia : ndarray, shape (3, 3)
+        About the centre of mass.
+
+    Raises
+    ------
+    InputError
+        When the union is empty at this resolution.
     """
     offsets = np.asarray(offsets, float).reshape(-1, 3)
     radii = np.asarray(radii, float).ravel()
@@ -213,9 +280,24 @@ def mass_properties(offsets, radii, resolution: int = 48):
 def principal_frame(positions, radii, resolution: int = 64):
     """Shape of a union of balls in its principal frame, plus the frame.
 
-    Returns ``(shape, com, E)``: the ball centres are ``com + E @ offset`` with
-    ``offset`` the shape's (body-frame) pebble offsets, ``E`` a rotation whose
-    columns are the principal axes, smallest moment (long axis) first.
+    Parameters
+    ----------
+    positions : array_like, shape (m, 3)
+        Ball centres (world).
+    radii : array_like, shape (m,)
+        Ball radii.
+    resolution : int
+        Voxels along the longest edge for the mass integration.
+
+    Returns
+    -------
+    shape : Shape
+        Pebbles in the body frame with the union's mass properties.
+    com : ndarray, shape (3,)
+        Centre of mass (world).
+    E : ndarray, shape (3, 3)
+        Rotation whose columns are the principal axes, smallest moment (long
+        axis) first: the ball centres are ``com + E @ offset``.
     """
     vol, com, J = mass_properties(positions, radii, resolution)
     w, E = np.linalg.eigh(J)                     # ascending moments: long axis first
@@ -239,9 +321,23 @@ def _from_pebbles(offsets, radii, resolution, kind="template"):
 
 
 def clump_from_pebbles(xyzr, resolution: int = 64) -> Shape:
-    """Rigid clump from a user list of pebbles (rows x, y, z, r in metres).
+    """Rigid clump from a user list of pebbles; they are moved to the principal frame of their union.
 
-    The pebbles are moved to the principal frame of their union.
+    Parameters
+    ----------
+    xyzr : array_like, shape (m, 4)
+        Rows x, y, z, r (m).
+    resolution : int
+        Voxels along the longest edge for the mass integration.
+
+    Returns
+    -------
+    Shape
+
+    Raises
+    ------
+    InputError
+        For another shape of the list, non-finite values or non-positive radii.
     """
     arr = np.asarray(xyzr, float)
     if arr.ndim != 2 or arr.shape[1] != 4 or len(arr) == 0:
@@ -254,8 +350,26 @@ def clump_from_pebbles(xyzr, resolution: int = 64) -> Shape:
 
 
 def read_pebble_file(path, scale: float = 1.0, resolution: int = 64) -> Shape:
-    """Read a clump template: text/CSV with columns x, y, z, r (a header line
-    and ``#`` comments allowed), multiplied by ``scale`` (e.g. 1e-6 for µm)."""
+    """Read a clump template.
+
+    Parameters
+    ----------
+    path : str or Path
+        Text/CSV with columns x, y, z, r (a header line and ``#`` comments allowed).
+    scale : float
+        Multiplies every value (e.g. 1e-6 for µm).
+    resolution : int
+        Voxels along the longest edge for the mass integration.
+
+    Returns
+    -------
+    Shape
+
+    Raises
+    ------
+    InputError
+        On a line that is not four numbers, or no rows.
+    """
     path = Path(path)
     rows = []
     for line in path.read_text().splitlines():
@@ -277,8 +391,25 @@ def read_pebble_file(path, scale: float = 1.0, resolution: int = 64) -> Shape:
 def zingg_class(elongation, flatness, limit: float = 2.0 / 3.0):
     """Zingg (1935) class from b/a (elongation) and c/b (flatness).
 
-    ``"spheroid"`` (equant), ``"disc"`` (plate: flat, not elongated),
-    ``"rod"`` (elongated, not flat) or ``"blade"`` (both).
+    Parameters
+    ----------
+    elongation : float or array_like
+        b/a.
+    flatness : float or array_like
+        c/b.
+    limit : float
+        Zingg's boundary, 2/3.
+
+    Returns
+    -------
+    str or ndarray of str
+        ``"spheroid"`` (equant), ``"disc"`` (plate: flat, not elongated),
+        ``"rod"`` (elongated, not flat) or ``"blade"`` (both).
+
+    Examples
+    --------
+    >>> zingg_class(0.9, 0.3)
+    'disc'
     """
     e = np.asarray(elongation)
     f = np.asarray(flatness)

@@ -85,16 +85,47 @@ class Walls:
         return len(self.point)
 
     def index(self, name) -> int:
+        """Index of the wall called ``name``.
+
+        Parameters
+        ----------
+        name : str
+            E.g. ``"z+"``.
+
+        Returns
+        -------
+        int
+        """
         return self.names.index(name)
 
     @classmethod
     def none(cls):
+        """No walls.
+
+        Returns
+        -------
+        Walls
+        """
         return cls(np.zeros((0, 3)), np.zeros((0, 3)))
 
     @classmethod
     def box(cls, lo, hi, periodic=(False, False, False), top=True):
-        """Walls on the faces of the box [lo, hi] except along periodic axes;
-        ``top=False`` leaves the upper z face open (a free surface)."""
+        """Walls on the faces of the box ``[lo, hi]`` except along periodic axes.
+
+        Parameters
+        ----------
+        lo, hi : array_like, shape (3,)
+            Box corners (m).
+        periodic : sequence of 3 bool
+            Axes without walls.
+        top : bool
+            False leaves the upper z face open (a free surface).
+
+        Returns
+        -------
+        Walls
+            Named ``"x-"``, ``"x+"``, ... with inward normals.
+        """
         lo = np.asarray(lo, float)
         hi = np.asarray(hi, float)
         pts, nrm, names = [], [], []
@@ -161,6 +192,12 @@ class Settings:
             raise InputError("skin must be positive")
 
     def to_dict(self):
+        """The settings as plain values (JSON).
+
+        Returns
+        -------
+        dict
+        """
         d = asdict(self)
         d["gravity"] = list(self.gravity)
         return d
@@ -298,12 +335,30 @@ class Simulation:
 
     # -- public -----------------------------------------------------------------------
     def critical_dt(self) -> float:
-        """Automatic time step ``safety * sqrt(m/k)`` for the current contacts."""
+        """Automatic time step ``safety * sqrt(m/k)`` for the current contacts.
+
+        Returns
+        -------
+        float
+            s.
+        """
         return critical_time_step(self) * self.settings.safety
 
     def run(self, steps: int):
-        """Advance ``steps`` time steps.  Raises :class:`BlowUpError` with the
-        failing step when the integration becomes unstable."""
+        """Advance ``steps`` time steps.
+
+        Parameters
+        ----------
+        steps : int
+            Number of steps (nothing happens for 0 or fewer).
+
+        Raises
+        ------
+        BlowUpError
+            With the failing step, when the integration becomes unstable (an
+            overlap beyond ``max_overlap``, a non-finite velocity, or kinetic energy
+            above ``ke_limit``).
+        """
         steps = int(steps)
         if steps <= 0:
             return
@@ -330,6 +385,13 @@ class Simulation:
         return len(self.mass)
 
     def angular_velocity(self):
+        """Angular velocities in the space frame, from the angular momenta.
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            rad/s.
+        """
         from ._motion import omega_world
         om = np.zeros_like(self.angmom)
         omega_world(self.quat, self.angmom, self.inertia, self.is_sphere, self.fixed_rot, om)
@@ -345,9 +407,14 @@ class Simulation:
         return Assembly(**kw)
 
     def pair_contacts(self):
-        """Touching pebble pairs: dict of arrays ``i, j`` (pebbles), ``bi, bj``
-        (bodies), ``normal`` (i to j), ``force`` (on i), ``point``, ``overlap``,
-        ``kn``."""
+        """Touching pebble pairs.
+
+        Returns
+        -------
+        dict of ndarray
+            ``i``, ``j`` (pebbles), ``bi``, ``bj`` (bodies), ``normal`` (i to j),
+            ``force`` (on i), ``point``, ``overlap``, ``kn``.
+        """
         start, nbr, hist, rstart, rk, pconst, fc, tq, ov, ref = self.nlist
         rows = np.repeat(np.arange(len(self.prad)), np.diff(start))
         on = ov > 0
@@ -365,15 +432,25 @@ class Simulation:
                     overlap=ov[on].copy(), kn=kn, shear=hist[on, :3].copy())
 
     def wall_contacts(self):
-        """Touching pebble-wall contacts: ``pebble``, ``body``, ``wall``, ``force``
-        (on the pebble), ``overlap``."""
+        """Touching pebble-wall contacts.
+
+        Returns
+        -------
+        dict of ndarray
+            ``pebble``, ``body``, ``wall``, ``force`` (on the pebble), ``overlap``.
+        """
         p, w = np.nonzero(self.wov > 0)
         return dict(pebble=p, body=self.pbody[p], wall=w, force=-self.wf[p, w].copy(),
                     overlap=self.wov[p, w].copy())
 
     def wall_box(self):
-        """``(lo, hi)`` of the box the axis-aligned walls enclose; axes without
-        such a wall (periodic or open) keep the simulation box ``lo``/``hi``."""
+        """The box the axis-aligned walls enclose.
+
+        Returns
+        -------
+        lo, hi : ndarray, shape (3,)
+            Axes without such a wall (periodic or open) keep the simulation box.
+        """
         lo = self.lo.copy()
         hi = self.hi.copy()
         W = self.walls
@@ -389,7 +466,13 @@ class Simulation:
         return lo, hi
 
     def wall_forces(self) -> np.ndarray:
-        """Total force exerted by the grains on each wall (W, 3)."""
+        """Total force exerted by the grains on each wall.
+
+        Returns
+        -------
+        ndarray, shape (W, 3)
+            N.
+        """
         return self.wf.sum(axis=0)
 
     def energy(self, pc=None, wc=None) -> dict:
@@ -397,6 +480,17 @@ class Simulation:
 
         Inertial masses are used for the kinetic terms (they include density
         scaling); the potential is that of the weight minus buoyancy.
+
+        Parameters
+        ----------
+        pc, wc : dict, optional
+            :meth:`pair_contacts` and :meth:`wall_contacts`, when already computed.
+
+        Returns
+        -------
+        dict
+            ``kinetic``, ``translational``, ``rotational``, ``elastic``,
+            ``potential`` and ``total`` (J).
         """
         kt = 0.5 * float(np.sum(self.mass * np.sum(self.vel ** 2, axis=1)))
         kr = 0.5 * float(np.sum(self.angular_velocity() * self.angmom))
@@ -416,9 +510,21 @@ class Simulation:
                     total=kt + kr + el + pot)
 
     def unbalanced_force_ratio(self, pc=None, wc=None) -> float:
-        """Mean net force on the free bodies (contacts, weight and buoyancy; drag
-        excluded, so a grain settling at terminal velocity is unbalanced) over
-        the mean contact force.  ``inf`` without contacts."""
+        """Mean net force on the free bodies over the mean contact force.
+
+        The net force counts contacts, weight and buoyancy; drag is excluded, so a
+        grain settling at terminal velocity is unbalanced.
+
+        Parameters
+        ----------
+        pc, wc : dict, optional
+            :meth:`pair_contacts` and :meth:`wall_contacts`, when already computed.
+
+        Returns
+        -------
+        float
+            ``inf`` without contacts.
+        """
         free = ~self.fixed
         net = float(np.mean(np.linalg.norm(self.force[free], axis=1))) if free.any() else 0.0
         pc = self.pair_contacts() if pc is None else pc
@@ -429,9 +535,21 @@ class Simulation:
         return net / float(f.mean())
 
     def coordination_number(self, exclude_rattlers: bool = False, pc=None) -> float:
-        """Mean number of touching bodies per body (pebble contacts of the same
-        two clumps count once; walls excluded).  ``exclude_rattlers`` drops
-        bodies with fewer than two contacts (one pass)."""
+        """Mean number of touching bodies per body.
+
+        Pebble contacts of the same two clumps count once; walls are excluded.
+
+        Parameters
+        ----------
+        exclude_rattlers : bool
+            Drop bodies with fewer than two contacts (one pass).
+        pc : dict, optional
+            :meth:`pair_contacts`, when already computed.
+
+        Returns
+        -------
+        float
+        """
         pc = self.pair_contacts() if pc is None else pc
         pairs = np.unique(np.sort(np.column_stack([pc["bi"], pc["bj"]]), axis=1), axis=0)
         n = self.n_bodies
@@ -449,7 +567,12 @@ class Simulation:
               "whist", "wf", "wov")
 
     def state(self) -> dict:
-        """Everything that evolves, for bit-exact restart (arrays copied)."""
+        """Everything that evolves, for a bit-exact restart (arrays copied).
+
+        Returns
+        -------
+        dict of ndarray
+        """
         d = {k: getattr(self, k).copy() for k in self._STATE}
         names = ("start", "nbr", "hist", "rstart", "rk", "pconst", "fc", "tq", "ov", "ref")
         d.update({f"nl_{k}": v.copy() for k, v in zip(names, self.nlist)})
@@ -459,7 +582,13 @@ class Simulation:
         return d
 
     def set_state(self, d: dict):
-        """Restore a :meth:`state` (the same assembly, walls and settings)."""
+        """Restore a :meth:`state` (of the same assembly, walls and settings).
+
+        Parameters
+        ----------
+        d : dict of ndarray
+            As returned by :meth:`state` (or read from a checkpoint).
+        """
         for k in self._STATE:
             getattr(self, k)[...] = d[k]
         names = ("start", "nbr", "hist", "rstart", "rk", "pconst", "fc", "tq", "ov", "ref")

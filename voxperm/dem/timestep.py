@@ -20,7 +20,18 @@ from . import _stepper
 
 
 def critical_time_step(sim) -> float:
-    """Critical step (without the safety factor) of a :class:`Simulation`."""
+    """Critical step (without the safety factor) of a :class:`Simulation`.
+
+    Parameters
+    ----------
+    sim : Simulation
+        Its current contacts set the stiffness.
+
+    Returns
+    -------
+    float
+        s.
+    """
     start, nbr, hist, rstart, rk, pconst, fc, tq, ov, ref = sim.nlist
     return float(_stepper.critical_dt(sim.pbody, sim.prad, sim.pstart, sim.mass, sim.inertia,
                                       sim.is_sphere, sim.fixed_rot, sim.bradius, sim.kn, sim.ks,

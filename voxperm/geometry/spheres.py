@@ -28,8 +28,9 @@ def wrap_into_cell(xyzr, lo, hi, periodic) -> np.ndarray:
 
     Examples
     --------
-    >>> wrap_into_cell([[1.2, 0.5, 0.5, 0.1]], [0, 0, 0], [1, 1, 1], (True, False, False))[0, 0]
-    0.19999999999999996
+    >>> round(float(wrap_into_cell([[1.2, 0.5, 0.5, 0.1]], [0, 0, 0], [1, 1, 1],
+    ...                            (True, False, False))[0, 0]), 12)
+    0.2
     """
     out = np.array(xyzr, float)
     for a in range(3):

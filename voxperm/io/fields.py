@@ -67,6 +67,11 @@ def write_fields(path, pore, voxel_size, fields: dict, origin=(0.0, 0.0, 0.0)) -
     -------
     list of Path
         The files written.
+
+    Raises
+    ------
+    InputError
+        For a file name that ends in neither ``.h5``/``.hdf5`` nor ``.vti``.
     """
     path = Path(path)
     ext = path.suffix.lower()
@@ -109,8 +114,25 @@ def write_fields(path, pore, voxel_size, fields: dict, origin=(0.0, 0.0, 0.0)) -
 
 
 def write_image_vti(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), arrays=None) -> Path:
-    """Write the pore image (cell data ``pore``) and any same-shape cell
-    arrays (scalars, or vectors with a last axis of 3) as VTK ImageData."""
+    """Write the pore image and any same-shape cell arrays as VTK ImageData (.vti).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (written atomically).
+    pore : ndarray of bool, shape (nx, ny, nz)
+        Stored as the cell data ``pore``.
+    voxel_size : sequence of 3 float
+        Spacing (m).
+    origin : sequence of 3 float
+        Corner of the image (m).
+    arrays : dict of str to ndarray, optional
+        More cell data: scalars (nx, ny, nz) or vectors (nx, ny, nz, 3).
+
+    Returns
+    -------
+    Path
+    """
     path = Path(path)
     tmp = atomic_path(path)
     try:
@@ -123,8 +145,25 @@ def write_image_vti(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), arrays=None)
 
 
 def write_network_vtp(path, coords, conns, pore_data=None, throat_data=None) -> Path:
-    """Write a pore network as VTK PolyData: pores are points (``pore_data``
-    as point data), throats are lines (``throat_data`` as cell data)."""
+    """Write a pore network as VTK PolyData (.vtp).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (written atomically).
+    coords : ndarray, shape (Np, 3)
+        Pore centres: the points.
+    conns : ndarray of int, shape (Nt, 2)
+        Throats: lines between two pores.
+    pore_data : dict of str to ndarray, optional
+        Point data (one value per pore).
+    throat_data : dict of str to ndarray, optional
+        Cell data (one value per throat).
+
+    Returns
+    -------
+    Path
+    """
     coords = np.ascontiguousarray(np.asarray(coords, np.float64))
     conns = np.ascontiguousarray(np.asarray(conns, np.int64))
     npts, nlines = len(coords), len(conns)

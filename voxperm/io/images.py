@@ -77,12 +77,32 @@ class VoxelImage:
 
 
 def parse_voxel_size(value, what="voxel size") -> tuple:
-    """Return a voxel size as three positive finite floats (metres).
+    """A voxel size as three positive finite floats (metres).
 
-    Accepts one number, three numbers, or a string ``"5e-6"``/``"1e-6,1e-6,2e-6"``.
+    Parameters
+    ----------
+    value : float, sequence of float or str
+        One number, three numbers, or a string ``"5e-6"`` / ``"1e-6,1e-6,2e-6"``.
+    what : str
+        Named in error messages.
+
+    Returns
+    -------
+    tuple of 3 float
+
+    Raises
+    ------
+    ImageError
+        When the value is missing, not numbers, not one or three values, or
+        not positive and finite.
+
+    Examples
+    --------
+    >>> parse_voxel_size("1e-6,1e-6,2e-6")
+    (1e-06, 1e-06, 2e-06)
     """
     if value is None:
-        raise ImageError(f"no {what}: pass --voxel-size METRES (e.g. --voxel-size 5.345e-6)")
+        raise ImageError(f"no {what}: pass `voxel_size` in metres (e.g. 5.345e-6)")
     if isinstance(value, str):
         try:
             vals = [float(v) for v in value.replace(" ", "").split(",") if v]
@@ -112,7 +132,19 @@ def _check_shape(arr):
 def check_pore(pore) -> np.ndarray:
     """Validate a pore array given directly (API use) and return it as bool.
 
-    Accepts bool arrays and integer/float arrays holding only 0 and 1.
+    Parameters
+    ----------
+    pore : array_like
+        3D bool array, or integers/floats holding only 0 and 1.
+
+    Returns
+    -------
+    ndarray of bool
+
+    Raises
+    ------
+    ImageError
+        When the array is not 3D, not numeric, holds NaN or other values.
     """
     arr = _check_shape(np.asarray(pore))
     if arr.dtype == bool:
@@ -124,7 +156,7 @@ def check_pore(pore) -> np.ndarray:
     vals = np.unique(arr)
     if not np.isin(vals, (0, 1)).all():
         raise ImageError(f"image is not binary (values {_fmt_values(vals)}): pass a bool array "
-                         "or threshold it (--threshold T --pore below|above)")
+                         "or threshold it (`threshold` T with `pore` below|above)")
     return arr.astype(bool)
 
 
@@ -147,6 +179,16 @@ def to_pore(arr, *, pore_value=None, threshold=None, pore="below") -> np.ndarray
         Grey threshold; required for images with more than two values.
     pore : {'below', 'above'}
         Pore is ``value < threshold`` ('below') or ``value >= threshold`` ('above').
+
+    Returns
+    -------
+    ndarray of bool
+
+    Raises
+    ------
+    ImageError
+        For a grey image without ``threshold``, a pore value not in the image,
+        non-numeric or non-finite values, or an unknown ``pore``.
     """
     arr = _check_shape(np.asarray(arr))
     if arr.dtype.kind not in "biuf":
@@ -155,7 +197,7 @@ def to_pore(arr, *, pore_value=None, threshold=None, pore="below") -> np.ndarray
         raise ImageError("image contains NaN or infinite values: fix the file or mask them first")
     if threshold is not None:
         if pore not in ("below", "above"):
-            raise ImageError(f"unknown --pore {pore!r}: use 'below' or 'above'")
+            raise ImageError(f"unknown `pore` {pore!r}: use 'below' or 'above'")
         t = float(threshold)
         if not np.isfinite(t):
             raise ImageError(f"threshold {threshold!r} is not a finite number")
@@ -165,13 +207,13 @@ def to_pore(arr, *, pore_value=None, threshold=None, pore="below") -> np.ndarray
     vals = np.unique(arr)
     if vals.size > 2:
         raise ImageError(f"image is not binary (values {_fmt_values(vals)}): for a grey CT image "
-                         "pass --threshold T with --pore below|above")
+                         "pass `threshold` T with `pore` below|above")
     pv = 1 if pore_value is None else pore_value
     if pv not in vals:
         if vals.size == 1 and pore_value is None and vals[0] == 0:
             return np.zeros(arr.shape, dtype=bool)  # all solid; the solver says so
         raise ImageError(f"pore value {pv:g} not in the image (values {_fmt_values(vals)}): "
-                         "pass --pore-value with the label of the pore voxels")
+                         "pass `pore_value` with the label of the pore voxels")
     return arr == pv
 
 
@@ -193,10 +235,10 @@ def _read_h5(path, dataset):
             keys = []
             f.visit(lambda k: keys.append(k) if isinstance(f[k], h5py.Dataset) else None)
             raise ImageError(f"{path} has no dataset {name!r} (datasets: {', '.join(keys) or 'none'}): "
-                             "pass --dataset NAME")
+                             "pass `dataset` NAME")
         ds = f[name]
         if not isinstance(ds, h5py.Dataset):
-            raise ImageError(f"{path}:{name} is a group, not a dataset: pass --dataset GROUP/NAME")
+            raise ImageError(f"{path}:{name} is a group, not a dataset: pass `dataset` GROUP/NAME")
         try:
             arr = ds[()]
         except OSError as e:
@@ -256,24 +298,24 @@ def _read_tiff(path):
 
 def _read_raw(path, shape, dtype, order):
     if shape is None or dtype is None:
-        raise ImageError(f"{path}: a .raw file needs --shape NX,NY,NZ and --dtype (e.g. uint8)")
+        raise ImageError(f"{path}: a .raw file needs `shape` NX,NY,NZ and `dtype` (e.g. uint8)")
     if isinstance(shape, str):
         try:
             shape = tuple(int(s) for s in shape.split(","))
         except ValueError:
-            raise ImageError(f"--shape {shape!r} is not NX,NY,NZ integers") from None
+            raise ImageError(f"`shape` {shape!r} is not NX,NY,NZ integers") from None
     shape = tuple(int(s) for s in shape)
     if len(shape) != 3 or min(shape) < 1:
-        raise ImageError(f"--shape needs three positive integers NX,NY,NZ, got {shape}")
+        raise ImageError(f"`shape` needs three positive integers NX,NY,NZ, got {shape}")
     try:
         dt = np.dtype(dtype)
     except TypeError:
-        raise ImageError(f"unknown --dtype {dtype!r}: use e.g. uint8, uint16, float32") from None
+        raise ImageError(f"unknown `dtype` {dtype!r}: use e.g. uint8, uint16, float32") from None
     need = int(np.prod(shape)) * dt.itemsize
     have = path.stat().st_size
     if have != need:
         raise ImageError(f"{path} has {have} bytes but shape {shape} of {dt} needs {need}: "
-                         "check --shape and --dtype")
+                         "check `shape` and `dtype`")
     if order not in ("C", "F"):
         raise ImageError(f"unknown raw order {order!r}: use 'F' (x fastest) or 'C' (z fastest)")
     return np.fromfile(path, dtype=dt).reshape(shape, order=order)
@@ -281,7 +323,7 @@ def _read_raw(path, shape, dtype, order):
 
 def read_image(path, *, dataset=None, voxel_size=None, pore_value=None, threshold=None,
                pore="below", shape=None, dtype=None, order="F") -> VoxelImage:
-    """Read a 3D image file into a :class:`VoxelImage` (see module docstring).
+    """Read a 3D image file into a :class:`VoxelImage` (formats: see the module docstring).
 
     Parameters
     ----------
@@ -295,12 +337,23 @@ def read_image(path, *, dataset=None, voxel_size=None, pore_value=None, threshol
     pore_value, threshold, pore
         See :func:`to_pore`.
     shape, dtype, order
-        For ``.raw`` files.
+        For ``.raw`` files: ``NX,NY,NZ``, the dtype, and ``"F"`` (x fastest) or
+        ``"C"`` (z fastest).
+
+    Returns
+    -------
+    VoxelImage
 
     Raises
     ------
     ImageError
         With a one-line message naming the problem and the fix.
+
+    Examples
+    --------
+    >>> im = read_image("data/sample_spheres.h5")        # from the repository root
+    >>> im.shape, round(im.porosity, 3)
+    ((64, 64, 64), 0.399)
     """
     path = Path(path)
     if not path.exists():
@@ -333,7 +386,18 @@ def read_image(path, *, dataset=None, voxel_size=None, pore_value=None, threshol
 
 
 def atomic_path(path):
-    """A temporary path in the same folder as ``path``, for write-then-rename."""
+    """A temporary path in the same folder as ``path``, for write-then-rename.
+
+    Parameters
+    ----------
+    path : str or Path
+        The final file; its folder is created when missing.
+
+    Returns
+    -------
+    Path
+        An empty file with ordinary permissions, to be renamed onto ``path``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -374,10 +438,36 @@ def write_image(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), attrs=None, extr
     """Write a pore image to HDF5 in the voxperm layout.
 
     Dataset ``image`` (uint8, 1 = pore, gzip), attributes ``voxel_size``
-    (metres, 3 floats), ``origin`` (metres) and any ``attrs``; ``extra`` maps
-    names to further same-shape datasets (e.g. ``solid_fraction``).  The file is
+    (metres, 3 floats), ``origin`` (metres) and any ``attrs``.  The file is
     written to a temporary name and renamed, so an existing file is never left
     half-written.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    pore : array_like of bool
+        The image (True = pore).
+    voxel_size : float or sequence of 3 float
+        Metres.
+    origin : sequence of 3 float
+        Corner of the image (m).
+    attrs : dict, optional
+        More attributes of the dataset (anything h5py stores: numbers, strings, arrays).
+    extra : dict of str to ndarray, optional
+        Further same-shape datasets (e.g. ``solid_fraction``).
+
+    Returns
+    -------
+    Path
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "cube.h5"
+    >>> _ = write_image(p, np.ones((4, 4, 4), bool), 1e-6)
+    >>> read_image(p).voxel_size
+    (1e-06, 1e-06, 1e-06)
     """
     import h5py
 

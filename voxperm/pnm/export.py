@@ -20,13 +20,35 @@ __all__ = ["export_vtk", "render_png"]
 
 
 def export_vtk(prefix, pore, voxel_size, origin=(0.0, 0.0, 0.0), pnm=None, fields=None) -> list:
-    """Write ``PREFIX_image.vti`` (pore image; with ``fields`` = {axis:
-    {velocity, pressure}} from the FD solver, the flow of each axis too) and,
-    with ``pnm`` (a :class:`~voxperm.pnm.PNMResult` made with
-    ``keep_network=True``), ``PREFIX_network.vtp`` (pores as points with
-    diameter and the pressure of each solved axis, throats as lines).
+    """Write the image, the flow and the network for ParaView.
 
-    Returns the paths written.
+    Parameters
+    ----------
+    prefix : str or Path
+        Files ``PREFIX_image.vti`` and ``PREFIX_network.vtp``.
+    pore : ndarray of bool
+        The image (True = pore).
+    voxel_size : float or sequence of 3 float
+        Metres.
+    origin : sequence of 3 float
+        Corner of the image (m).
+    pnm : PNMResult, optional
+        Made with ``keep_network=True``: the network is written as points
+        (pores, with diameter and the pressure of each solved axis) and lines
+        (throats).
+    fields : dict, optional
+        ``{axis: {"velocity", "pressure"}}`` from the FD solver, written into
+        the image file.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+
+    Raises
+    ------
+    InputError
+        When ``pnm`` holds no network.
     """
     prefix = Path(prefix)
     prefix.parent.mkdir(parents=True, exist_ok=True)
@@ -54,7 +76,33 @@ def export_vtk(prefix, pore, voxel_size, origin=(0.0, 0.0, 0.0), pnm=None, field
 
 
 def render_png(path, pore, voxel_size, network_vtp=None, size=(900, 700)) -> Path:
-    """Off-screen PNG of the solid surface (and the network, from a ``.vtp``)."""
+    """Off-screen PNG of the solid surface (and of the network, from a ``.vtp``).
+
+    Parameters
+    ----------
+    path : str or Path
+        The PNG.
+    pore : ndarray of bool
+        The image (True = pore).
+    voxel_size : float or sequence of 3 float
+        Metres.
+    network_vtp : str or Path, optional
+        A network written by :func:`export_vtk`.
+    size : tuple of 2 int
+        Window size in pixels.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    MissingDependencyError
+        Without pyvista (the ``viz`` extra).
+    VoxpermError
+        When no OpenGL context can be made (a headless machine needs Xvfb, or
+        a VTK built with OSMesa or EGL).
+    """
     try:
         import pyvista as pv
     except ImportError:

@@ -102,6 +102,12 @@ class PNMResult:
     pressures: dict = field(default_factory=dict, repr=False)
 
     def to_dict(self) -> dict:
+        """The result in the JSON schema of ``voxperm solve``.
+
+        Returns
+        -------
+        dict
+        """
         d = dict(method=self.method, shape=list(self.shape), voxel_size_m=list(self.voxel_size_m),
                  porosity=self.porosity, bc="walls", fluid="liquid", model=self.model,
                  viscosity_pa_s=self.viscosity_pa_s, p_in_pa=self.p_in_pa, p_out_pa=self.p_out_pa,
@@ -114,9 +120,33 @@ class PNMResult:
 
 
 def extract_network(pore, voxel_size, axes=("x", "y", "z"), model: str = DEFAULT_MODEL):
-    """SNOW2 network of ``pore`` with boundary pores on ``axes``, geometry set.
+    """SNOW2 network of ``pore`` with boundary pores on ``axes``, its geometry set.
 
-    Returns ``(network, seconds)``; the network is an OpenPNM ``Network``.
+    Parameters
+    ----------
+    pore : ndarray of bool
+        The image (True = pore).
+    voxel_size : float or sequence of 3 float
+        Cubic voxels (m).
+    axes : sequence of str
+        Axes that get 3-voxel boundary pores.
+    model : str
+        OpenPNM hydraulic size-factor model (:data:`SIZE_FACTOR_MODELS`).
+
+    Returns
+    -------
+    network : openpnm.network.Network
+    seconds : float
+        Time of the extraction.
+
+    Raises
+    ------
+    MissingDependencyError
+        Without PoreSpy and OpenPNM (the ``pnm`` extra).
+    InputError
+        For an unknown model.
+    ImageError
+        For voxels that are not cubic.
     """
     ps, op = _import()
     if model not in SIZE_FACTOR_MODELS:
@@ -148,13 +178,28 @@ def clip_size_factors(pn) -> int:
     segment is given zero length -- no resistance, size factor +inf -- which is
     the nearest admissible geometry.  Returns the number of conduits changed
     (also stored as ``throat.size_factor_clipped``).
+
+    Parameters
+    ----------
+    pn : openpnm.network.Network
+        With ``throat.hydraulic_size_factors`` set.
+
+    Returns
+    -------
+    int
+        The number of conduits changed.
+
+    Raises
+    ------
+    InputError
+        When a conduit has no positive segment at all (degenerate geometry).
     """
     S = np.array(pn["throat.hydraulic_size_factors"], dtype=float, copy=True)
     bad = ~(np.isfinite(S) & (S > 0))
     S[bad] = np.inf
     if np.isinf(S).all(axis=1).any():
         raise InputError("a conduit has no positive segment length: the network geometry is "
-                         "degenerate; try another --model")
+                         "degenerate; try another `model`")
     # models stay as they are, but the stored values are the clipped ones
     pn.models.pop("throat.hydraulic_size_factors@all", None)
     pn["throat.hydraulic_size_factors"] = S
@@ -180,21 +225,54 @@ def _spanning(pn, inlet, outlet, allowed):
 def pnm_permeability(pore, voxel_size, axis="z", *, model: str = DEFAULT_MODEL,
                      viscosity: float = 1e-3, p_in: float = 1.0, p_out: float = 0.0,
                      keep_network: bool = False) -> PNMResult:
-    """Permeability along ``axis`` ('x', 'y', 'z', 'all' or a list) by the
-    pore-network model (recipe in the module docstring).
+    """Permeability along one or more axes by the pore-network model.
 
-    Non-percolating images give ``k = 0`` with ``percolates=False``.  With
-    ``keep_network`` the result holds the OpenPNM network and the pore
-    pressures of each axis (NaN in trimmed pores), for export.
+    The recipe is in the module docstring.  Non-percolating images give
+    ``k = 0`` with ``percolates=False``.
+
+    Parameters
+    ----------
+    pore : ndarray of bool
+        The image (True = pore).
+    voxel_size : float or sequence of 3 float
+        Cubic voxels (m).
+    axis : {'x', 'y', 'z', 'all'} or list
+        Flow axes.
+    model : str
+        OpenPNM hydraulic size-factor model (:data:`SIZE_FACTOR_MODELS`).
+    viscosity : float
+        Pa s.
+    p_in, p_out : float
+        Inlet and outlet pressures (Pa).
+    keep_network : bool
+        Keep the OpenPNM network and the pore pressures of each axis (NaN in
+        trimmed pores) in the result, for export.
+
+    Returns
+    -------
+    PNMResult
+
+    Raises
+    ------
+    ImageError
+        For an all-solid image, a non-positive viscosity or ``p_in <= p_out``.
+    MissingDependencyError
+        Without PoreSpy and OpenPNM (the ``pnm`` extra).
+
+    Examples
+    --------
+    >>> from voxperm.generators import sc_sphere_array
+    >>> res = pnm_permeability(sc_sphere_array(40, 0.3), 1e-6, axis="z")  # doctest: +SKIP
+    >>> res.axes["z"].k_mD                                                # doctest: +SKIP
     """
     pore = check_pore(pore)
     vs = parse_voxel_size(voxel_size)
     if not pore.any():
-        raise ImageError("image has no pore voxels (all solid): check --pore-value or --threshold")
+        raise ImageError("image has no pore voxels (all solid): check `pore_value` or `threshold`")
     if not (np.isfinite(viscosity) and viscosity > 0):
         raise ImageError(f"viscosity must be positive Pa s, got {viscosity}")
     if not p_in > p_out:
-        raise ImageError(f"--p-in ({p_in}) must exceed --p-out ({p_out})")
+        raise ImageError(f"`p_in` ({p_in}) must exceed `p_out` ({p_out})")
     names = ["x", "y", "z"] if isinstance(axis, str) and axis == "all" else \
         ([axis] if isinstance(axis, (str, int)) else list(axis))
     names = ["xyz"[axis_index(a)] for a in names]

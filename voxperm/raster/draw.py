@@ -70,9 +70,30 @@ class Raster:
 
 
 def grid_for_box(lo, hi, voxel_size):
-    """Shape and origin of a grid of ``voxel_size`` centred on the box
-    ``[lo, hi]``: ``n = round(size / h)`` voxels per axis (at least 1), so the
-    grid's centre is the box centre and its faces are within h/2 of the box's."""
+    """Shape and origin of a grid of ``voxel_size`` centred on the box ``[lo, hi]``.
+
+    ``n = round(size / h)`` voxels per axis (at least 1), so the grid's centre is
+    the box centre and its faces are within h/2 of the box's.
+
+    Parameters
+    ----------
+    lo, hi : array_like, shape (3,)
+        Box corners (m).
+    voxel_size : float or sequence of 3 float
+        Voxel edge (m).
+
+    Returns
+    -------
+    shape : tuple of 3 int
+    origin : ndarray, shape (3,)
+        Corner of the grid (m).
+
+    Examples
+    --------
+    >>> shape, origin = grid_for_box([0, 0, 0], [10e-6, 10e-6, 10.4e-6], 1e-6)
+    >>> shape
+    (10, 10, 10)
+    """
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
     h = np.broadcast_to(np.asarray(voxel_size, float), (3,))
@@ -104,6 +125,23 @@ def rasterize(grains: Grains, voxel_size, lo=None, hi=None, *, shape=None, origi
     Returns
     -------
     Raster
+
+    Raises
+    ------
+    InputError
+        For a voxel size that is not positive, an unknown mode, or ``samples``
+        outside 2 to 6.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from voxperm.raster.grains import Grains
+    >>> g = Grains(np.array([0]), np.array([[5e-6, 5e-6, 5e-6]]), np.full((1, 3), 3e-6),
+    ...            np.eye(3)[None], np.array([4 / 3 * np.pi * 27e-18]), np.zeros(2, np.int64),
+    ...            np.zeros((0, 4)), lo=np.zeros(3), hi=np.full(3, 10e-6))
+    >>> r = rasterize(g, 0.25e-6)
+    >>> bool(abs((1 - r.porosity) / (4 / 3 * np.pi * 27 / 1000) - 1) < 0.01)   # the sphere's volume
+    True
     """
     h = np.broadcast_to(np.asarray(voxel_size, float), (3,)).copy()
     if not np.all(np.isfinite(h) & (h > 0)):

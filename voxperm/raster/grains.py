@@ -29,7 +29,6 @@ Other columns are ignored.  ``#`` starts a comment line.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,7 +38,7 @@ from ..errors import InputError
 from ..geometry import bed_surface, quat_to_matrix
 
 __all__ = ["Grains", "GrainsError", "read_grains", "read_grain_csv",
-           "grains_from_packing_group", "sample_box", "periodic_copies", "SPHERE", "ELLIPSOID", "CLUMP"]
+           "grains_from_arrays", "sample_box", "periodic_copies", "SPHERE", "ELLIPSOID", "CLUMP"]
 
 SPHERE, ELLIPSOID, CLUMP = 0, 1, 2
 _KIND_NAMES = {SPHERE: "sphere", ELLIPSOID: "ellipsoid", CLUMP: "clump"}
@@ -116,15 +115,27 @@ class Grains:
         return (6.0 * self.volume / np.pi) ** (1.0 / 3.0)
 
     def thinnest(self) -> float:
-        """Thickness of the thinnest grain feature (2c of an ellipsoid, the
-        smallest pebble diameter of a clump, the smallest sphere diameter)."""
+        """Thickness of the thinnest grain feature.
+
+        Returns
+        -------
+        float
+            The smallest of 2c of the ellipsoids, the pebble diameters of the
+            clumps and the sphere diameters (m).
+        """
         t = 2.0 * self.semi_axes[self.kind != CLUMP, 2]
         if len(self.pebbles):
             t = np.concatenate([t, 2.0 * self.pebbles[:, 3]])
         return float(t.min()) if len(t) else np.inf
 
     def bounding_spheres(self) -> np.ndarray:
-        """(N, 4) x, y, z, R of a sphere enclosing each body."""
+        """A sphere enclosing each body.
+
+        Returns
+        -------
+        ndarray, shape (N, 4)
+            x, y, z, R (m).
+        """
         out = np.column_stack([self.centre, self.semi_axes[:, 0]]) if len(self.kind) \
             else np.zeros((0, 4))
         for b in np.flatnonzero(self.kind == CLUMP):
@@ -133,10 +144,19 @@ class Grains:
         return out
 
     def quadrics(self):
-        """The drawable primitives: ``(centres (Q,3), forms (Q,6), extents
-        (Q,3), body (Q,))`` in metres, forms being ``M`` of ``d^T M d <= 1``
-        stored as (M00, M11, M22, M01, M02, M12).  Spheres and ellipsoids give
-        one quadric each, clumps one per pebble."""
+        """The drawable primitives: spheres and ellipsoids give one quadric each, clumps one per pebble.
+
+        Returns
+        -------
+        centres : ndarray, shape (Q, 3)
+            m.
+        forms : ndarray, shape (Q, 6)
+            ``M`` of ``d^T M d <= 1`` as (M00, M11, M22, M01, M02, M12).
+        extents : ndarray, shape (Q, 3)
+            Half extents of the bounding boxes (m).
+        body : ndarray of int, shape (Q,)
+            The body of each primitive.
+        """
         quad = self.kind != CLUMP
         qb = np.flatnonzero(quad)
         R = self.rotation[qb]
@@ -161,41 +181,59 @@ class Grains:
         return centres, forms, extents, np.concatenate([qb, pb])
 
     def counts(self) -> dict:
-        """Number of bodies of each kind."""
+        """Number of bodies of each kind.
+
+        Returns
+        -------
+        dict
+            ``{'sphere': n, 'ellipsoid': n, 'clump': n}``.
+        """
         return {_KIND_NAMES[k]: int(np.sum(self.kind == k)) for k in (SPHERE, ELLIPSOID, CLUMP)}
 
 
 # -- sources ---------------------------------------------------------------------------
-def grains_from_packing_group(g, draw: str = "ellipsoid", source: str = "") -> Grains:
-    """Grains of a voxperm packing stored in the open h5py group ``g`` (the
-    layout of :mod:`voxperm.io.packing`), without building a DEM assembly."""
+def grains_from_arrays(a, draw: str = "ellipsoid") -> Grains:
+    """Grains of a stored packing, without building a DEM assembly.
+
+    Parameters
+    ----------
+    a : PackingArrays
+        As read by :func:`voxperm.io.packing.read_packing_group`.
+    draw : {'ellipsoid', 'pebbles'}
+        Draw DEM ellipsoid clumps as their ellipsoid or as their pebbles
+        (template clumps are always pebbles).
+
+    Returns
+    -------
+    Grains
+
+    Raises
+    ------
+    GrainsError
+        For an unknown ``draw`` or arrays that do not fit together.
+    """
     if draw not in ("ellipsoid", "pebbles"):
         raise GrainsError(f"unknown draw mode {draw!r}: use 'ellipsoid' or 'pebbles'")
     try:
-        b = g["bodies"]
-        pos = b["position"][()]
-        q = b["quaternion"][()]
-        semi = b["semi_axes"][()].astype(float)
-        is_sphere = b["is_sphere"][()].astype(bool)
-        volume = b["volume"][()].astype(float)
-        cls = b["shape_class"][()].astype(np.int64)
-        start = b["pebble_start"][()].astype(np.int64)
-        names = json.loads(b.attrs.get("class_names", '["sphere"]'))
-        off = g["pebbles/offset"][()]
-        rad = g["pebbles/radius"][()]
-        lo, hi = g["box"].attrs["lo"], g["box"].attrs["hi"]
-        per = g["box"].attrs["periodic"]
-        walls = np.zeros((0, 2, 3))
-        if "walls" in g:
-            walls = np.stack([g["walls/point"][()], g["walls/normal"][()]], axis=1)
-        config = json.loads(g.attrs.get("config", "{}"))
-    except (KeyError, ValueError, TypeError) as e:
-        raise GrainsError(f"{source}: corrupt packing ({e}); rewrite it with 'voxperm pack'") from None
-    R = quat_to_matrix(q / np.linalg.norm(q, axis=1, keepdims=True))
-    body = np.repeat(np.arange(len(pos)), np.diff(start))
-    world = pos[body] + np.einsum("mij,mj->mi", R[body], off)
+        b = a.bodies
+        pos = np.asarray(b["position"], float)
+        q = np.asarray(b["quaternion"], float)
+        semi = np.asarray(b["semi_axes"], float).copy()
+        is_sphere = np.asarray(b["is_sphere"]).astype(bool)
+        volume = np.asarray(b["volume"], float)
+        cls = np.asarray(b["shape_class"]).astype(np.int64)
+        start = np.asarray(b["pebble_start"]).astype(np.int64)
+        names = list(a.class_names)
+        off, rad = np.asarray(a.pebble_offset, float), np.asarray(a.pebble_radius, float)
+        walls = np.zeros((0, 2, 3)) if a.walls is None else \
+            np.stack([a.walls["point"], a.walls["normal"]], axis=1)
+        R = quat_to_matrix(q / np.linalg.norm(q, axis=1, keepdims=True))
+        body = np.repeat(np.arange(len(pos)), np.diff(start))
+        world = pos[body] + np.einsum("mij,mj->mi", R[body], off)
+    except (KeyError, ValueError, TypeError, IndexError) as e:
+        raise GrainsError(f"{a.source}: corrupt packing ({e}); rewrite it with 'voxperm pack'") from None
     pebbles = np.column_stack([world, rad])
-    shape_of = {c.get("name"): c.get("shape", "sphere") for c in config.get("class", [])}
+    shape_of = {c.get("name"): c.get("shape", "sphere") for c in a.config.get("class", [])}
     ellipsoid_class = np.array([shape_of.get(n) == "ellipsoid" for n in names] + [False])
     kind = np.full(len(pos), CLUMP, np.int64)
     kind[is_sphere] = SPHERE
@@ -208,34 +246,79 @@ def grains_from_packing_group(g, draw: str = "ellipsoid", source: str = "") -> G
     keep_peb = clump[body]
     new_start = np.zeros(len(pos) + 1, np.int64)
     np.cumsum(np.where(clump, np.diff(start), 0), out=new_start[1:])
-    return Grains(kind, pos.astype(float), semi, R, volume, new_start, pebbles[keep_peb], cls,
-                  list(names), np.asarray(lo, float), np.asarray(hi, float), np.asarray(per, bool),
-                  walls, source)
+    return Grains(kind, pos, semi, R, volume, new_start, pebbles[keep_peb], cls, names,
+                  np.asarray(a.lo, float), np.asarray(a.hi, float), np.asarray(a.periodic, bool),
+                  walls, a.source)
 
 
 def read_grains(path, stage=None, draw: str = "ellipsoid", scale: float = 1.0) -> Grains:
-    """Grains from a voxperm packing (``.h5``; ``stage`` picks a compaction
-    stage, default the last) or a CSV grain list (``scale`` multiplies its
-    lengths, e.g. 1e-6 for micrometres)."""
-    from ..io.packing import PackingError, open_packing_group
+    """Grains from a voxperm packing or stage file, or from a CSV grain list.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.h5`` packing or stage file, or ``.csv``/``.txt`` list.
+    stage : int or str, optional
+        Compaction stage (index or name) of a stage file; default the last.
+    draw : {'ellipsoid', 'pebbles'}
+        How DEM ellipsoid clumps are drawn.
+    scale : float
+        Multiplies the lengths of a CSV list (e.g. 1e-6 for micrometres).
+
+    Returns
+    -------
+    Grains
+
+    Raises
+    ------
+    GrainsError
+        For a missing or corrupt file, a stage of a CSV list or of a file
+        without stages, or a malformed CSV row (named by its line).
+
+    Examples
+    --------
+    >>> g = read_grains("data/shenhu_quick_packing.h5")           # from the repository root
+    >>> g.n_bodies, sorted(g.counts().items())
+    (300, [('clump', 0), ('ellipsoid', 195), ('sphere', 105)])
+    """
+    from ..io.packing import PackingError, open_packing_group, read_packing_group
 
     path = Path(path)
     if path.suffix.lower() in (".csv", ".txt"):
         if stage is not None:
-            raise GrainsError(f"{path}: a CSV list has no stages; drop --stage")
+            raise GrainsError(f"{path}: a CSV list has no stages; leave `stage` out")
         return read_grain_csv(path, scale=scale)
     try:
         with open_packing_group(path, stage) as (g, label):
-            return grains_from_packing_group(g, draw, label)
+            arrays = read_packing_group(g, label)
     except PackingError as e:
         raise GrainsError(str(e)) from None
+    return grains_from_arrays(arrays, draw)
 
 
 def read_grain_csv(path, scale: float = 1.0, box=None, periodic=(False, False, False)) -> Grains:
     """Grains from a CSV list (format in the module docstring).
 
-    Malformed rows raise :class:`GrainsError` naming the line.  ``box``
-    ``(lo, hi)`` defaults to the bounding box of the grains.
+    Parameters
+    ----------
+    path : str or Path
+        The list.
+    scale : float
+        Multiplies every length.
+    box : tuple of two sequences, optional
+        ``(lo, hi)`` of the sample; default the bounding box of the grains.
+    periodic : sequence of 3 bool
+        Periodic axes of the sample.
+
+    Returns
+    -------
+    Grains
+
+    Raises
+    ------
+    GrainsError
+        For a header without r or a, b, c, a zero quaternion, non-positive
+        semi-axes or radii; each names the line.
     """
     from ..io.packing import read_table
 
@@ -327,10 +410,29 @@ def _union_volume(xyzr, samples: int = 200_000, seed: int = 0) -> float:
 
 
 def periodic_copies(centres, extents, lo, hi, grains: Grains):
-    """``(index, shift)`` of every periodic image of each object (centre, axis
-    half-extents) that reaches the box ``[lo, hi]``, the object itself
-    included; positions are first wrapped into the periodic cell of
-    ``grains``."""
+    """Every periodic image of each object that reaches the box ``[lo, hi]``.
+
+    Positions are first wrapped into the periodic cell of ``grains``; the
+    object itself is included.
+
+    Parameters
+    ----------
+    centres : array_like, shape (n, 3)
+        Object centres (m).
+    extents : array_like, shape (n, 3)
+        Half extents along each axis (m).
+    lo, hi : array_like, shape (3,)
+        The box.
+    grains : Grains
+        Gives the periodic cell.
+
+    Returns
+    -------
+    index : ndarray of int, shape (m,)
+        The object of each copy.
+    shift : ndarray, shape (m, 3)
+        Its displacement (m).
+    """
     centres = np.asarray(centres, float)
     extents = np.asarray(extents, float)
     idx = np.arange(len(centres))
@@ -354,11 +456,20 @@ def periodic_copies(centres, extents, lo, hi, grains: Grains):
 
 # -- the sample: box, walls, free surface ----------------------------------------------
 def sample_box(grains: Grains):
-    """Where the sample is bounded: ``(lo, hi, faces)``.
+    """Where the sample is bounded.
 
-    ``faces`` maps ``'x-', 'x+', ... 'z+'`` to ``'periodic'``, ``'wall'``,
-    ``'surface'`` (the free surface of a bed, measured by :func:`bed_surface`)
-    or ``'box'`` (the extent of the grains/box when nothing else bounds it).
+    Parameters
+    ----------
+    grains : Grains
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (3,)
+        The sample box.
+    faces : dict
+        ``'x-', 'x+', ... 'z+'`` to ``'periodic'``, ``'wall'``, ``'surface'``
+        (the free surface of a bed, :func:`voxperm.geometry.bed_surface`) or
+        ``'box'`` (the extent of the grains or box when nothing else bounds it).
     """
     lo = grains.lo.copy()
     hi = grains.hi.copy()

@@ -43,13 +43,34 @@ class GeometricPorosity:
     n_overlaps: int
 
     def to_dict(self) -> dict:
+        """The result as plain numbers (JSON).
+
+        Returns
+        -------
+        dict
+        """
         return dict(porosity=self.porosity, porosity_error=self.porosity_error,
                     solid_volume_m3=self.solid_volume, box_volume_m3=self.box_volume,
                     n_bodies=self.n_bodies, n_cut=self.n_cut, n_overlaps=self.n_overlaps)
 
 
 def inside_body(g: Grains, b: int, p: np.ndarray, shift=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """Which points ``p`` (K, 3) lie inside body ``b`` (moved by ``shift``)."""
+    """Which points lie inside body ``b`` (moved by ``shift``).
+
+    Parameters
+    ----------
+    g : Grains
+    b : int
+        Body index.
+    p : ndarray, shape (K, 3)
+        Points (m).
+    shift : sequence of 3 float
+        Displacement of the body (a periodic image).
+
+    Returns
+    -------
+    ndarray of bool, shape (K,)
+    """
     c = g.centre[b] + shift
     if g.kind[b] == SPHERE:
         return np.sum((p - c) ** 2, axis=1) <= g.semi_axes[b, 0] ** 2
@@ -95,6 +116,11 @@ def geometric_porosity(grains: Grains, lo, hi, samples: int = 20_000, seed: int 
         is not an exact sphere lens.
     seed : int
         Seed of the Monte Carlo points.
+
+    Returns
+    -------
+    GeometricPorosity
+        With the one-sigma Monte Carlo error of the non-exact parts.
     """
     from scipy.spatial import cKDTree
 

@@ -34,6 +34,15 @@ class PackingImage:
     params: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
+        """What the image is and how it was made, as plain numbers (JSON).
+
+        Returns
+        -------
+        dict
+            Source, shape, voxel size, origin, box, image porosity, grain counts,
+            primitives drawn, time, clearances, parameters and, when computed, the
+            geometric porosity with its error and the difference.
+        """
         r = self.raster
         out = dict(source=self.grains.source, shape=list(r.pore.shape),
                    voxel_size_m=list(r.voxel_size), origin_m=list(r.origin),
@@ -73,6 +82,23 @@ def image_packing(source, *, voxel_size=None, voxels_per_diameter=None, percenti
         Voxel-centre test or partial volumes (see :func:`rasterize`).
     geometric : bool
         Also compute the geometric porosity of the box.
+
+    scale : float
+        Multiplies the lengths of a CSV list.
+    mc_samples : int
+        Monte Carlo points of the geometric porosity.
+    seed : int
+        Seed of those points.
+
+    Returns
+    -------
+    PackingImage
+
+    Raises
+    ------
+    InputError
+        When there are no grains, both ``cube`` and ``box`` are given (and,
+        from the helpers, a bad box, margin or voxel size).
     """
     grains = source if isinstance(source, Grains) else read_grains(source, stage=stage, draw=draw,
                                                                    scale=scale)
@@ -80,7 +106,7 @@ def image_packing(source, *, voxel_size=None, voxels_per_diameter=None, percenti
         raise InputError(f"{grains.source}: no grains to rasterise")
     h = choose_voxel_size(grains, voxel_size, voxels_per_diameter, percentile)
     if cube is not None and box is not None:
-        raise InputError("give --cube or --box, not both")
+        raise InputError("give `cube` or `box`, not both")
     if cube is not None:
         lo, hi, clear = central_cube(grains, cube, margin, center)
     elif box is not None:
@@ -102,8 +128,20 @@ def image_packing(source, *, voxel_size=None, voxels_per_diameter=None, percenti
 
 
 def write_raster(path, pim: PackingImage):
-    """Write the image (voxperm image HDF5 layout) with its provenance; in
-    partial-volume mode the ``solid_fraction`` dataset too."""
+    """Write the image (voxperm image HDF5 layout) with its provenance.
+
+    In partial-volume mode the ``solid_fraction`` dataset is written too.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (written atomically).
+    pim : PackingImage
+
+    Returns
+    -------
+    Path
+    """
     from ..io.images import write_image
 
     r = pim.raster

@@ -23,8 +23,29 @@ class ResolutionWarning(UserWarning):
     """A grain feature spans fewer voxels than the solver can resolve."""
 
 
-def parse_triple(text, what="--center") -> np.ndarray:
-    """``"x,y,z"`` (metres) -> array of 3 floats, or a one-line error."""
+def parse_triple(text, what="`center`") -> np.ndarray:
+    """Three numbers from ``"x,y,z"`` (metres).
+
+    Parameters
+    ----------
+    text : str
+    what : str
+        Named in error messages.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+
+    Raises
+    ------
+    GrainsError
+        When the text is not three finite numbers.
+
+    Examples
+    --------
+    >>> parse_triple("60e-6,60e-6,80e-6").tolist()
+    [6e-05, 6e-05, 8e-05]
+    """
     try:
         vals = [float(t) for t in str(text).split(",")]
     except ValueError:
@@ -36,25 +57,57 @@ def parse_triple(text, what="--center") -> np.ndarray:
 
 
 def parse_box(text):
-    """``"x0,y0,z0,x1,y1,z1"`` (metres) -> (lo, hi), or a one-line error."""
+    """A box from ``"x0,y0,z0,x1,y1,z1"`` (metres).
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (3,)
+
+    Raises
+    ------
+    GrainsError
+        When the text is not six finite numbers with each upper value above the lower one.
+    """
     try:
         vals = [float(t) for t in str(text).split(",")]
     except ValueError:
         vals = []
     if len(vals) != 6 or not all(np.isfinite(vals)):
-        raise GrainsError(f"--box {text!r}: give six numbers x0,y0,z0,x1,y1,z1 in metres")
+        raise GrainsError(f"`box` {text!r}: give six numbers x0,y0,z0,x1,y1,z1 in metres")
     lo, hi = np.array(vals[:3]), np.array(vals[3:])
     if np.any(hi <= lo):
-        raise GrainsError(f"--box {text!r}: each upper corner value must exceed the lower one")
+        raise GrainsError(f"`box` {text!r}: each upper corner value must exceed the lower one")
     return lo, hi
 
 
 def check_box(grains: Grains, lo, hi, margin: float = 0.0) -> dict:
-    """Check that the box ``[lo, hi]`` keeps ``margin`` from every wall, the
-    floor and the free surface of the sample (periodic faces need no margin).
+    """Check that the box ``[lo, hi]`` keeps ``margin`` from the bounds of the sample.
 
-    Returns the clearance (metres) to each bounded face; raises
-    :class:`GrainsError` naming the face that is too close and the fix.
+    The bounds are every wall, the floor and the free surface; periodic faces
+    need no margin.
+
+    Parameters
+    ----------
+    grains : Grains
+    lo, hi : array_like, shape (3,)
+        The box (m).
+    margin : float
+        Least distance (m).
+
+    Returns
+    -------
+    dict
+        The clearance (m) to each bounded face.
+
+    Raises
+    ------
+    GrainsError
+        Naming the face that is too close and the fix, or the axis along which
+        the box exceeds the period.
     """
     slo, shi, faces = sample_box(grains)
     lo = np.asarray(lo, float)
@@ -74,17 +127,37 @@ def check_box(grains: Grains, lo, hi, margin: float = 0.0) -> dict:
                 what = {"wall": "wall", "surface": "free surface", "box": "packing edge"}[faces[name]]
                 raise GrainsError(
                     f"the box comes {gap * 1e6:.3g} um from the {what} at {name} (margin "
-                    f"{margin * 1e6:.3g} um): use a smaller --cube, a smaller --margin, "
-                    "or move --center")
+                    f"{margin * 1e6:.3g} um): use a smaller `cube`, a smaller `margin`, "
+                    "or move `center`")
     return clear
 
 
 def central_cube(grains: Grains, edge: float, margin: float = 0.0, center=None):
     """The cube of edge ``edge`` centred in the sample (or at ``center``).
 
-    The sample is the part of the packing box bounded by its walls and, with
-    no top wall, by the free surface.  Returns ``(lo, hi, clearance)``; raises
-    :class:`GrainsError` when the cube breaks the margin.
+    The sample is the part of the packing box bounded by its walls and, with no
+    top wall, by the free surface.
+
+    Parameters
+    ----------
+    grains : Grains
+    edge : float
+        Cube edge (m).
+    margin : float
+        Least distance to the bounds of the sample (m).
+    center : sequence of 3 float, optional
+        Centre of the cube (m).
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (3,)
+    clearance : dict
+        As :func:`check_box`.
+
+    Raises
+    ------
+    GrainsError
+        For an edge that is not positive, or a cube that breaks the margin.
     """
     edge = float(edge)
     if not np.isfinite(edge) or edge <= 0:
@@ -97,25 +170,44 @@ def central_cube(grains: Grains, edge: float, margin: float = 0.0, center=None):
 
 def choose_voxel_size(grains: Grains, voxel_size=None, voxels_per_diameter=None,
                       percentile: float = 0.0, min_voxels: float = 3.0) -> float:
-    """Voxel size in metres: ``voxel_size`` as given, or the
-    ``percentile``-th percentile (0 = smallest) of the grains' volume-equivalent
-    diameters divided by ``voxels_per_diameter``.
+    """Voxel size in metres, given or from the grain diameters.
 
-    Warns (:class:`ResolutionWarning`) when the thinnest grain feature (2c of
-    a plate, the smallest pebble or sphere) spans fewer than ``min_voxels``.
+    Parameters
+    ----------
+    grains : Grains
+    voxel_size : float, optional
+        Used as given.
+    voxels_per_diameter : float, optional
+        Otherwise the ``percentile``-th percentile (0 = smallest) of the grains'
+        volume-equivalent diameters divided by this.
+    percentile : float
+        0..100.
+    min_voxels : float
+        Warn (:class:`ResolutionWarning`) when the thinnest grain feature (2c of
+        a plate, the smallest pebble or sphere) spans fewer voxels.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    GrainsError
+        Unless exactly one of ``voxel_size`` and ``voxels_per_diameter`` is
+        given and positive, for a percentile outside 0..100, or with no grains.
     """
     if (voxel_size is None) == (voxels_per_diameter is None):
-        raise GrainsError("give exactly one of --voxel-size METRES or --voxels-per-diameter N")
+        raise GrainsError("give exactly one of `voxel_size` (metres) or `voxels_per_diameter`")
     if voxel_size is not None:
         h = float(voxel_size)
         if not np.isfinite(h) or h <= 0:
-            raise GrainsError(f"--voxel-size must be positive metres, got {voxel_size}")
+            raise GrainsError(f"`voxel_size` must be positive metres, got {voxel_size}")
     else:
         n = float(voxels_per_diameter)
         if not np.isfinite(n) or n <= 0:
-            raise GrainsError(f"--voxels-per-diameter must be positive, got {voxels_per_diameter}")
+            raise GrainsError(f"`voxels_per_diameter` must be positive, got {voxels_per_diameter}")
         if not 0 <= percentile <= 100:
-            raise GrainsError(f"--size-percentile must be within 0..100, got {percentile}")
+            raise GrainsError(f"`percentile` must be within 0..100, got {percentile}")
         if grains.n_bodies == 0:
             raise GrainsError("no grains: cannot choose a voxel size from grain diameters")
         h = float(np.percentile(grains.equivalent_diameter, percentile)) / n

@@ -111,7 +111,16 @@ class Workspace:
         self.tmp = np.empty(self.n)
 
     def steps_within(self, max_bytes: int) -> int:
-        """How many Krylov steps' vectors (``V[k]``, and ``Z[k]`` if any) fit in ``max_bytes``."""
+        """How many Krylov steps' vectors (``V[k]``, and ``Z[k]`` if any) fit in ``max_bytes``.
+
+        Parameters
+        ----------
+        max_bytes : int
+
+        Returns
+        -------
+        int
+        """
         per_step = sum(A.itemsize * self.n for A in (self.V, self.Z) if A is not None)
         return int(max_bytes // max(per_step, 1))
 
@@ -123,6 +132,15 @@ class Workspace:
         are read), ``piece`` bytes at a time without the GIL, and returns as
         soon as ``stop`` is set.  ``steps``: the first that many Krylov steps'
         vectors (default: the whole basis).  Must not run while GMRES uses the basis.
+
+        Parameters
+        ----------
+        stop : threading.Event, optional
+            Set it to stop early.
+        piece : int
+            Bytes written per call of the kernel.
+        steps : int, optional
+            Map only the first that many Krylov steps' vectors.
         """
         rows = [A for A in (self.V, self.Z) if A is not None]
         last = self.restart + 1 if steps is None else min(self.restart + 1, int(steps))
@@ -138,14 +156,21 @@ class Workspace:
 
     @contextmanager
     def mapping_pages(self, max_bytes: int = MAP_AHEAD_BYTES):
-        """Map the pages of the first Krylov steps, ``max_bytes`` at most, in a
-        background thread while the ``with`` block runs.
+        """Map the pages of the first Krylov steps in a background thread while the ``with`` block runs.
 
-        For the preconditioner's set-up: pyamg's C++ core holds the GIL, so
-        one of the two cores of the reference VM is often idle, and mapping
-        fresh memory there costs about 3-5 s per GB (``README.md``, where the
-        time goes).  The thread stops, and is joined, when the block ends;
-        what it did not map GMRES maps as it goes.
+        For the preconditioner's set-up: pyamg's C++ core holds the GIL, so one of
+        two cores is often idle, and mapping fresh memory there costs about 3-5 s per
+        GB on the reference machine (see the performance notes).  The thread stops,
+        and is joined, when the block ends; what it did not map GMRES maps as it goes.
+
+        Parameters
+        ----------
+        max_bytes : int
+            Map at most this much.
+
+        Yields
+        ------
+        None
         """
         stop = threading.Event()
         worker = threading.Thread(target=self.map_pages, args=(stop,),
@@ -200,6 +225,12 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
     iterations : int
     rel_residual : float
         Relative residual estimated by the Arnoldi recurrence.
+
+    Raises
+    ------
+    InputError
+        When ``workspace`` does not fit the system (size), or a single-precision
+        basis is asked for without the flexible form.
     """
     n = b.shape[0]
     bnorm = norm2(b)

@@ -78,6 +78,14 @@ class PermeabilityResult:
     fields: dict | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
+        """The result in the JSON schema of ``voxperm solve --json``.
+
+        Returns
+        -------
+        dict
+            Image and fluid settings, ``tensor_m2``, ``peak_memory_mb`` and, per
+            axis, every field of :class:`AxisResult` with its ``extra`` merged in.
+        """
         d = {
             "shape": list(self.shape),
             "voxel_size_m": list(self.voxel_size_m),
@@ -134,6 +142,19 @@ def thin_channel_fraction(system, u, a) -> float:
     conductance of such channels (a one-voxel square duct: k = 1/8 voxel^2
     against 0.035 for the continuum duct), so a large fraction means the image
     is too coarse for its throats.
+
+    Parameters
+    ----------
+    system : MacSystem
+    u : list of 3 ndarray
+        Face velocities of the solution.
+    a : int
+        Flow axis.
+
+    Returns
+    -------
+    float
+        In [0, 1].
     """
     fid = system.face_index[a]
     periodic = system.bc == "periodic"
@@ -155,6 +176,19 @@ def cell_fields(system, us, p):
 
     The velocity of a voxel is the mean of its two faces along each axis; solid
     and removed voxels have zero velocity and NaN pressure.
+
+    Parameters
+    ----------
+    system : MacSystem
+    us : list of 3 ndarray
+        Face velocities of the solution.
+    p : ndarray
+        Voxel pressures of the solution.
+
+    Returns
+    -------
+    velocity : ndarray, shape (nx, ny, nz, 3)
+    pressure : ndarray, shape (nx, ny, nz)
     """
     shape = system.shape
     vel = np.zeros(shape + (3,))
@@ -224,31 +258,48 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
     -----
     The Reynolds number reported is ``rho q sqrt(k) / mu`` with ``q`` the Darcy
     velocity of the solved flow; Darcy's law holds for values well below 1.
+
+    Raises
+    ------
+    ImageError
+        For a bad image (not 3D, all solid; no solid with periodic boundaries),
+        an unknown boundary condition or fluid, a viscosity that is not positive,
+        or pressures that do not drive a flow.
+    ConvergenceError
+        When the solver does not reach ``rtol`` (the message names the fix).
+
+    Examples
+    --------
+    >>> from voxperm.generators import sc_sphere_array
+    >>> res = permeability(sc_sphere_array(16, 0.2), 1e-6, axis="z", bc="periodic")
+    >>> z = res.axes["z"]
+    >>> z.percolates, z.relative_residual < 1e-6
+    (True, True)
     """
     pore = check_pore(pore)
     vs = parse_voxel_size(voxel_size)
-    mu = _check_positive(viscosity, "viscosity", "pass --viscosity in Pa s, e.g. 1e-3 for water")
+    mu = _check_positive(viscosity, "viscosity", "pass `viscosity` in Pa s, e.g. 1e-3 for water")
     if bc not in ("walls", "periodic"):
-        raise ImageError(f"unknown boundary condition {bc!r}: use --bc walls or --bc periodic")
+        raise ImageError(f"unknown boundary condition {bc!r}: use `bc` walls or periodic")
     if fluid not in ("liquid", "gas"):
-        raise ImageError(f"unknown fluid {fluid!r}: use --fluid liquid or --fluid gas")
+        raise ImageError(f"unknown fluid {fluid!r}: use `fluid` liquid or gas")
     if not pore.any():
-        raise ImageError("image has no pore voxels (all solid): check --pore-value or --threshold")
+        raise ImageError("image has no pore voxels (all solid): check `pore_value` or `threshold`")
     if bc == "periodic" and pore.all():
-        raise ImageError("image has no solid voxels: with --bc periodic the permeability is "
-                         "infinite; use --bc walls for an empty box")
+        raise ImageError("image has no solid voxels: with `bc` periodic the permeability is "
+                         "infinite; use `bc` walls for an empty box")
     if fluid == "liquid":
         p_in = 1.0 if p_in is None else float(p_in)
         p_out = 0.0 if p_out is None else float(p_out)
         if not p_in > p_out:
-            raise ImageError(f"--p-in ({p_in}) must exceed --p-out ({p_out})")
+            raise ImageError(f"`p_in` ({p_in}) must exceed `p_out` ({p_out})")
         drive = p_in - p_out
         rho = 1000.0 if density is None else float(density)
     else:
         p_in = 1.1 * P_ATM if p_in is None else float(p_in)
         p_out = P_ATM if p_out is None else float(p_out)
         if not (p_in > p_out > 0):
-            raise ImageError(f"gas needs absolute pressures --p-in > --p-out > 0 Pa, got "
+            raise ImageError(f"gas needs absolute pressures `p_in` > `p_out` > 0 Pa, got "
                              f"{p_in} and {p_out}")
         drive = (p_in**2 - p_out**2) / (2 * P_ATM)
         rho = (0.5 * (p_in + p_out) * 0.028964 / (8.314462 * 293.15)) if density is None else float(density)
@@ -329,7 +380,7 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
         if thin > 0.25:
             message = (f"{thin:.0%} of the flow along {name} passes through one-voxel-wide "
                        "channels, where the MAC scheme over-predicts k (up to 3.6x): image at a "
-                       "finer voxel size, or check the error with --refine 2")
+                       "finer voxel size, or check the error with `refine` 2")
         if fluid == "gas":
             q0 = k * scale
             extra.update({"flux_reference_m3s": q0, "flux_outlet_at_p_out_m3s": q0 * P_ATM / p_out})

@@ -101,6 +101,21 @@ def precision_for(rtol: float) -> str:
     A single-precision cycle is a fixed operator only to ~1e-7 relative
     round-off, so right-preconditioned GMRES stalls near that level
     (measured: 4e-8 on a small pack); it halves the hierarchy's memory.
+
+    Parameters
+    ----------
+    rtol : float
+        Target relative residual of the solve.
+
+    Returns
+    -------
+    {'single', 'double'}
+        Single at ``rtol >= 1e-6``.
+
+    Examples
+    --------
+    >>> precision_for(1e-6), precision_for(1e-9)
+    ('single', 'double')
     """
     return "single" if rtol >= SINGLE_PRECISION_RTOL else "double"
 
@@ -182,13 +197,37 @@ class StokesPreconditioner:
         return kern.csr_matvec(ip, ix, d, np.ascontiguousarray(x), out)
 
     def matvec(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """The saddle-point operator ``[[A, G], [G^T, 0]] x`` (no assembled copy), into ``out``."""
+        """The saddle-point operator ``[[A, G], [G^T, 0]] x`` (no assembled copy).
+
+        Parameters
+        ----------
+        x : ndarray
+            May be float32 (the stored vectors of flexible GMRES).
+        out : ndarray, optional
+            Written into when given.
+
+        Returns
+        -------
+        ndarray
+        """
         c = self._csr  # x may be float32 (the stored vectors of flexible GMRES)
         out = np.empty(self.n_u + self.n_p) if out is None else out
         return kern.saddle_matvec(*c["A"], *c["G"], *c["GT"], np.ascontiguousarray(x), out)
 
     def schur_inverse(self, rp: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Approximate ``(G^T A^{-1} G)^{-1} rp``, into ``out`` (a new array if None)."""
+        """Approximate ``(G^T A^{-1} G)^{-1} rp`` (LSC, SIMPLE-type or scaled identity).
+
+        Parameters
+        ----------
+        rp : ndarray
+            Pressure part of a residual.
+        out : ndarray, optional
+            Written into when given.
+
+        Returns
+        -------
+        ndarray
+        """
         out = np.empty(self.n_p) if out is None else out
         if self.schur == "identity" or self._lap is None:
             return np.divide(rp, self.cell_volume, out=out)
@@ -202,7 +241,19 @@ class StokesPreconditioner:
         return self._lap(self._mul("GT", u, out=self._p2), cycles=LSC_OUTER_CYCLES, out=out)
 
     def apply(self, r: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Apply the block upper-triangular preconditioner to a residual, into ``out``."""
+        """Apply the block upper-triangular preconditioner to a residual.
+
+        Parameters
+        ----------
+        r : ndarray
+            Velocity and pressure residual.
+        out : ndarray, optional
+            Written into when given.
+
+        Returns
+        -------
+        ndarray
+        """
         r = np.ascontiguousarray(r, dtype=np.float64)
         ru, rp = r[:self.n_u], r[self.n_u:]
         out = np.empty_like(r) if out is None else out

@@ -27,7 +27,30 @@ __all__ = ["upsample", "richardson", "RichardsonEstimate", "resolution_study", "
 
 
 def upsample(pore, factor: int = 2) -> np.ndarray:
-    """Split each voxel into ``factor**3`` voxels of the same phase."""
+    """Split each voxel into ``factor**3`` voxels of the same phase.
+
+    Parameters
+    ----------
+    pore : ndarray of bool
+    factor : int
+        Positive integer.
+
+    Returns
+    -------
+    ndarray of bool
+        ``factor`` times larger along each axis.
+
+    Raises
+    ------
+    InputError
+        For a factor that is not a positive integer.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> upsample(np.ones((2, 3, 4), bool)).shape
+    (4, 6, 8)
+    """
     f = int(factor)
     if f < 1:
         raise InputError(f"upsampling factor must be a positive integer, got {factor}")
@@ -66,6 +89,24 @@ def richardson(values, ratio: float = 2.0, order: float | None = 2.0) -> Richard
         Assumed order of the error.  With three or more values the observed
         order is used when it is positive and finite (``order`` is then only
         the fallback); ``None`` requires three values.
+
+    Returns
+    -------
+    RichardsonEstimate
+        The extrapolated value, the error estimate of the finest value and the
+        order used.
+
+    Raises
+    ------
+    InputError
+        With fewer than two values, or without ``order`` and no usable
+        observed order.
+
+    Examples
+    --------
+    >>> e = richardson([1.0 + 1.0, 1.0 + 0.25], ratio=2.0, order=2.0)   # k + C h^2
+    >>> round(e.k_extrapolated, 12)
+    1.0
     """
     v = [float(x) for x in values]
     if len(v) < 2:
@@ -138,10 +179,33 @@ def refine_study(pore, voxel_size, axis="z", levels: int = 2, **kwargs):
     ``levels=2`` solves the image and its 2x up-sampled copy (8x the voxels)
     and extrapolates with the MAC scheme's order 2 (``levels=3`` estimates the
     order).  Returns the same as :func:`resolution_study`.
+
+    Parameters
+    ----------
+    pore : ndarray of bool
+        The image (True = pore).
+    voxel_size : float or sequence of 3 float
+        Metres.
+    axis : str or list
+        Flow axis (axes).
+    levels : int
+        At least 2.
+    **kwargs
+        Passed to :func:`voxperm.stokes.permeability`.
+
+    Returns
+    -------
+    results : list of PermeabilityResult
+    estimates : dict of str to RichardsonEstimate
+
+    Raises
+    ------
+    InputError
+        For fewer than two levels.
     """
     pore = check_pore(pore)
     vs = np.asarray(parse_voxel_size(voxel_size))
     if levels < 2:
-        raise InputError("a resolution study needs at least two levels (--refine 2)")
+        raise InputError("a resolution study needs at least two `levels` (2 or more)")
     images = [(upsample(pore, 2**i), tuple(vs / 2**i)) for i in range(levels)]
     return resolution_study(images, axis=axis, order=2.0, **kwargs)

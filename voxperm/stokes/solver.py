@@ -26,6 +26,19 @@ def krylov_workspace(dofs: int, precision: str, restart: int | None = None) -> W
     stored in float32 (:mod:`voxperm.stokes.krylov`).  The default ``restart``
     is 40, reduced so that the basis stays within ``KRYLOV_MEMORY_BYTES``
     (4 GB), but not below 15.
+
+    Parameters
+    ----------
+    dofs : int
+        Unknowns of the system.
+    precision : {'single', 'double'}
+        Precision of the cycles.
+    restart : int, optional
+        Krylov steps per restart.
+
+    Returns
+    -------
+    Workspace
     """
     single = precision == "single"
     z_dtype = np.float32 if single else None
@@ -37,9 +50,25 @@ def krylov_workspace(dofs: int, precision: str, restart: int | None = None) -> W
 
 
 def build_preconditioner(system, schur: str, precision: str, workspace: Workspace):
-    """:class:`~voxperm.stokes.precond.StokesPreconditioner` of ``system``, built while
-    a background thread maps the pages of ``workspace`` (pyamg's set-up holds the GIL
-    and leaves a core idle; :meth:`~voxperm.stokes.krylov.Workspace.mapping_pages`)."""
+    """The preconditioner of ``system``, built while a background thread maps the GMRES basis.
+
+    pyamg's set-up holds the GIL and leaves a core idle
+    (:meth:`~voxperm.stokes.krylov.Workspace.mapping_pages`).
+
+    Parameters
+    ----------
+    system : MacSystem
+    schur : {'lsc', 'simple', 'identity'}
+        Schur-complement approximation.
+    precision : {'single', 'double'}
+        Precision of the cycles.
+    workspace : Workspace
+        The basis whose pages are mapped meanwhile.
+
+    Returns
+    -------
+    StokesPreconditioner
+    """
     with workspace.mapping_pages():
         return StokesPreconditioner(system, schur=schur, precision=precision)
 
@@ -210,7 +239,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
         info.history = mon.hist
         raise ConvergenceError(
             f"Stokes solver {mon.reason} after {n} iterations (relative residual {res:.2e}, "
-            f"target {rtol:.0e}): loosen --rtol or try --schur simple", info)
+            f"target {rtol:.0e}): loosen `rtol` or try `schur` simple", info)
     info.solve_seconds = time.perf_counter() - t1
     info.iterations = len(mon.hist)
     info.relative_residual = res
@@ -220,6 +249,6 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
         info.reason = "maxiter"
         raise ConvergenceError(
             f"Stokes solver did not reach rtol {rtol:.0e} in {info.iterations} iterations "
-            f"(relative residual {res:.2e}): raise --maxiter or loosen --rtol", info)
+            f"(relative residual {res:.2e}): raise `maxiter` or loosen `rtol`", info)
     info.reason = "converged"
     return x, info

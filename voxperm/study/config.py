@@ -61,6 +61,12 @@ class StudyConfig:
     notes: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
+        """The study configuration as plain values (JSON; stored in DIR/study.json).
+
+        Returns
+        -------
+        dict
+        """
         d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "pack"}
         d["pack"] = self.pack.to_dict()
         return d
@@ -80,7 +86,34 @@ def _stresses(v):
 
 
 def load_study(path, quick: bool = False) -> StudyConfig:
-    """Read a study TOML (``quick``: apply its ``[quick]`` table)."""
+    """Read a study configuration.
+
+    A study TOML is a ``voxperm pack`` config plus a ``[study]`` table and a
+    ``[quick]`` table of overrides for a reduced run.
+
+    Parameters
+    ----------
+    path : str or Path
+        The TOML file.
+    quick : bool
+        Apply its ``[quick]`` table.
+
+    Returns
+    -------
+    StudyConfig
+
+    Raises
+    ------
+    ConfigError
+        When the file is missing, not TOML, or holds an unknown key or a bad
+        value (named).
+
+    Examples
+    --------
+    >>> cfg = load_study("examples/paper_homogeneous.toml", quick=True)   # from the repository root
+    >>> cfg.stresses_mpa[0], sorted(cfg.axes)
+    (0.0, ['x', 'y', 'z'])
+    """
     try:
         import tomllib
     except ImportError:  # Python < 3.11

@@ -28,7 +28,25 @@ PAPER = {
 
 
 def kozeny_carman(phi, d):
-    """k = phi^3 d^2 / (180 (1 - phi)^2)."""
+    """Kozeny-Carman permeability of a bed of spheres, ``phi^3 d^2 / (180 (1 - phi)^2)``.
+
+    Parameters
+    ----------
+    phi : float or array_like
+        Porosity.
+    d : float
+        Grain diameter (m).
+
+    Returns
+    -------
+    float or ndarray
+        m².
+
+    Examples
+    --------
+    >>> round(float(kozeny_carman(0.4, 9e-6)) / 9.869233e-16, 1)   # mD, 9 µm spheres
+    81.1
+    """
     phi = np.asarray(phi, float)
     return phi ** 3 * d ** 2 / (180.0 * (1.0 - phi) ** 2)
 
@@ -56,7 +74,23 @@ def _non_spherical_mean(rec):
 
 
 def analyse(cfg, out, records) -> dict:
-    """Assemble the per-stage table and the 1/AI fit from the study folder."""
+    """Assemble the per-stage table and the 1/AI fit from the study folder.
+
+    Parameters
+    ----------
+    cfg : StudyConfig
+    out : Path
+        The study folder (its images/ and solves/ are read).
+    records : list of dict
+        The compaction's stage records.
+
+    Returns
+    -------
+    dict
+        The summary written to DIR/summary.json: per stage the stress,
+        porosity, k per axis, k_h, k_v, AI, 1/AI, inclinations, k/d² and
+        Kozeny-Carman; the relative decreases and the piecewise fit.
+    """
     out = Path(out)
     stages = []
     for i, rec in enumerate(records):
@@ -211,7 +245,16 @@ def _grain_classes(cfg):
 
 
 def write_report(cfg, out, summary):
-    """DIR/report.md with the stage table, the fit, the figures and notes."""
+    """Write DIR/report.md with the stage table, the fit, the figures and the notes.
+
+    Parameters
+    ----------
+    cfg : StudyConfig
+    out : Path
+        The study folder.
+    summary : dict
+        From :func:`analyse`.
+    """
     out = Path(out)
     figs = _figures(cfg, out, summary)
     names = sorted({n for s in summary["stages"] for n in s.get("mean_inclination_deg", {})})
@@ -252,7 +295,7 @@ def write_report(cfg, out, summary):
             L.append(f"Relative decrease of {label}: " + ", ".join(
                 f"{d['from_mpa']:g}→{d['to_mpa']:g} MPa {d['decrease']:+.1%}" for d in summary[key]))
     if summary.get("failed_tasks"):
-        L += ["", "Failed tasks (rerun with --resume):"] + [f"- {k}: {v}" for k, v in summary["failed_tasks"].items()]
+        L += ["", "Failed tasks (rerun with resume):"] + [f"- {k}: {v}" for k, v in summary["failed_tasks"].items()]
     t = summary.get("times_s", {})
     if t:
         L += ["", "Wall time per phase: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in t.items())]

@@ -36,7 +36,24 @@ __all__ = ["run_study", "task_image", "task_solve", "run_tasks", "material_centr
 
 
 def task_image(stages_file, stage, out, params: dict) -> str:
-    """Rasterise the central cube of one stage into ``out`` (skipped if present)."""
+    """Rasterise the central cube of one stage (a task of the study).
+
+    Parameters
+    ----------
+    stages_file : str
+        The compaction's stage file.
+    stage : int
+        Stage index.
+    out : str
+        Image file to write (its summary goes to the same name with ``.json``).
+    params : dict
+        Keyword arguments of :func:`voxperm.raster.sample.image_packing`.
+
+    Returns
+    -------
+    str
+        ``out``.
+    """
     out = Path(out)
     if out.exists() and out.with_suffix(".json").exists():
         return str(out)
@@ -57,7 +74,29 @@ def task_image(stages_file, stage, out, params: dict) -> str:
 
 
 def task_solve(image, axis, out, params: dict, threads: int = 1, pnm: bool = False) -> str:
-    """FD permeability of ``image`` along ``axis`` into ``out`` (skipped if present)."""
+    """FD (and optionally PNM) permeability of an image along one axis (a task of the study).
+
+    Parameters
+    ----------
+    image : str
+        Image file.
+    axis : str
+        Flow axis.
+    out : str
+        JSON file to write.
+    params : dict
+        Keyword arguments of :func:`voxperm.stokes.permeability`.
+    threads : int
+        numba threads of the solve (1 in Dask workers, so results do not depend
+        on the scheduling).
+    pnm : bool
+        Also the pore-network estimate.
+
+    Returns
+    -------
+    str
+        ``out``.
+    """
     out = Path(out)
     if out.exists():
         return str(out)
@@ -95,6 +134,20 @@ def material_centres(stages_file, n_stages, edge) -> list:
     re-centring on the shrinking sample would not do (the top wall rests on
     the highest grains, not on the mean surface, so the centre jumps up at the
     first stage and the cube takes in looser material).
+
+    Parameters
+    ----------
+    stages_file : str or Path
+        The compaction's stage file.
+    n_stages : int
+        Number of stages.
+    edge : float
+        Cube edge (m).
+
+    Returns
+    -------
+    list of ndarray
+        One centre (m) per stage.
     """
     from ..raster.grains import read_grains, sample_box
 
@@ -118,6 +171,29 @@ def run_tasks(jobs, scheduler=None, workers=None, progress=None):
     ``workers=0`` runs in this process; otherwise Dask (an embedded
     ``LocalCluster`` with ``workers`` single-threaded workers, default the CPU
     count, or the cluster at ``scheduler``).
+
+    Parameters
+    ----------
+    jobs : list of tuple
+        ``(key, fn, args, deps)``.
+    scheduler : str, optional
+        Address of a Dask scheduler.
+    workers : int, optional
+        Workers of the embedded cluster; 0 runs in this process.
+    progress : callable, optional
+        Called with each finished key.
+
+    Returns
+    -------
+    results : dict
+        Key -> return value.
+    failures : dict
+        Key -> the reason (text).
+
+    Raises
+    ------
+    MissingDependencyError
+        When Dask is needed but not installed.
     """
     results, failures = {}, {}
     if workers == 0 and scheduler is None:
@@ -137,7 +213,7 @@ def run_tasks(jobs, scheduler=None, workers=None, progress=None):
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
         raise MissingDependencyError('Dask is needed for parallel studies: pip install -e ".[study]" '
-                          "(or pass --workers 0 to run the tasks one by one)") from None
+                          "(or pass `workers` 0 to run the tasks one by one)") from None
     cluster = None
     if scheduler is None:
         n = workers or os.cpu_count() or 1
@@ -178,8 +254,51 @@ def _stage_name(i):
 
 def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=None,
               progress: bool = True, log=print) -> dict:
-    """Run a study (``cfg`` a :class:`~voxperm.study.config.StudyConfig`) into
-    ``out_dir``; returns the summary (also DIR/summary.json)."""
+    """Run a study into a folder: pluviation, compaction, images, solves, analysis.
+
+    Every intermediate goes to ``out_dir`` (``packing.h5``, ``stages.h5``,
+    ``images/``, ``solves/``, ``summary.json``, ``report.md``, figures), and a
+    step whose output is there is skipped, so a resumed study computes only what
+    is missing.
+
+    Parameters
+    ----------
+    cfg : StudyConfig
+        From :func:`~voxperm.study.config.load_study`.
+    out_dir : str or Path
+        The study folder.
+    resume : bool
+        Continue a study in ``out_dir`` (made with the same config).
+    scheduler : str, optional
+        Dask scheduler address; default an embedded ``LocalCluster``.
+    workers : int, optional
+        Workers of that cluster (default the CPU count; 0: no Dask).
+    progress : bool
+        Show progress bars.
+    log : callable
+        Called with a line of text per step.
+
+    Returns
+    -------
+    dict
+        The summary (also DIR/summary.json), with ``times_s`` and
+        ``failed_tasks``.
+
+    Raises
+    ------
+    InputError
+        When ``out_dir`` holds a study of another config, or any study
+        without ``resume``.
+    NotSettledError
+        When the pluviation does not settle within its ``max_time``.
+
+    Examples
+    --------
+    >>> from voxperm.study import load_study, run_study
+    >>> cfg = load_study("examples/paper_homogeneous.toml", quick=True)   # doctest: +SKIP
+    >>> summary = run_study(cfg, "study_quick", workers=0)                # doctest: +SKIP
+    >>> [round(s["ai"], 2) for s in summary["stages"]]                    # doctest: +SKIP
+    """
     from ..dem.compaction import CompactionConfig, compact
     from ..dem.config import with_later_defaults
     from ..dem.packing import read_packing, write_packing
@@ -200,11 +319,11 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
         theirs.pop("notes", None)   # notes go to the report only: they change no result
         mine.pop("notes", None)
         if theirs != mine:
-            raise InputError(f"{out} holds a study made with another config: use another --out "
-                             "or drop --resume to start over")
+            raise InputError(f"{out} holds a study made with another config: use another `out_dir` "
+                             "or drop `resume` to start over")
     elif cfg_json.exists() and not resume:
-        raise InputError(f"{out} already holds a study: pass --resume to continue it or choose "
-                         "another --out")
+        raise InputError(f"{out} already holds a study: pass `resume` to continue it or choose "
+                         "another `out_dir`")
     write_json(cfg_json, dict(config=cfg.to_dict()))
     times = {}
     # 1. packing
@@ -225,7 +344,7 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
                 f"{time.perf_counter() - t:.0f} s")
             if not res.settled:
                 raise NotSettledError("the pluviation did not settle within its max_time; raise "
-                                   "[stop] max_time in the config and rerun with --resume")
+                                   "[stop] max_time in the config and rerun with `resume`")
     times["pluviation_s"] = time.perf_counter() - t
     # 2. compaction
     t = time.perf_counter()
