@@ -1,19 +1,21 @@
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
-BEREA = SHARED / "data" / "ct" / "berea_200.npz"
-FIBERFORM = SHARED / "data" / "ct" / "fiberform_100.tif"
+# the full CT samples: VOXPERM_CT_DIR, by default shared/data/ct beside the repository
+CT_DIR = Path(os.environ.get("VOXPERM_CT_DIR", ROOT.parent / "shared" / "data" / "ct"))
+BEREA = CT_DIR / "berea_200.npz"
+FIBERFORM = CT_DIR / "fiberform_100.tif"
 SAMPLE = ROOT / "data" / "sample_spheres.h5"
 
 
 @pytest.fixture(scope="session")
 def berea():
     if not BEREA.exists():
-        pytest.skip(f"shared CT sample absent: {BEREA}")
+        pytest.skip(f"CT sample absent: {BEREA} (set VOXPERM_CT_DIR)")
     return np.load(BEREA)["im"]
 
 

@@ -131,13 +131,52 @@ def test_missing_file(tmp_path):
     assert code == 2 and "no such file" in err
 
 
-def test_json_written_atomically(small, tmp_path):
+def test_json_written_atomically(small, tmp_path, monkeypatch):
+    """A write that dies half-way (disk full) leaves the old result whole and no
+    temporary file behind: the JSON is written to a temporary name and renamed."""
+    import pathlib
+
     out = tmp_path / "o.json"
     out.write_text('{"old": true}')
-    # a failing run (bad axis combination) leaves the old file untouched
-    assert main(["solve", str(small), "--fields", str(tmp_path / "f.h5"), "--refine", "2",
-                 "--json", str(out), "--quiet"]) == 2
+    real = pathlib.Path.write_text
+
+    def dies_half_way(self, text, *a, **kw):
+        real(self, text[:len(text) // 2], *a, **kw)      # part of the file reaches the disk
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(pathlib.Path, "write_text", dies_half_way)
+    with pytest.raises(OSError, match="No space left"):    # not voxperm's error: exit 1, traceback
+        main(["solve", str(small), "--json", str(out), "--quiet"])
+    monkeypatch.undo()
     assert json.loads(out.read_text()) == {"old": True}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o.json"]
+    # and a run that succeeds replaces it
+    assert main(["solve", str(small), "--json", str(out), "--quiet"]) == 0
+    assert "axes" in json.loads(out.read_text())
+
+
+def test_library_errors_show_the_command_line_option(small, capsys):
+    """Library errors name the Python argument; the CLI shows its option instead."""
+    from voxperm.io import ImageError, read_image
+
+    with pytest.raises(ImageError, match="`voxel_size`"):
+        read_image(small, voxel_size="abc")
+    assert main(["solve", str(small), "--voxel-size", "abc", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "--voxel-size" in err and "`" not in err
+
+
+def test_a_bug_is_not_reported_as_bad_input(small, monkeypatch):
+    """Only voxperm's own errors map to exit 2; anything else propagates with its
+    traceback (the console script exits 1)."""
+    import voxperm.stokes.axes as axes
+
+    def broken(*a, **kw):
+        raise KeyError("a bug")
+
+    monkeypatch.setattr(axes, "solve_axes", broken)
+    with pytest.raises(KeyError, match="a bug"):
+        main(["solve", str(small), "--quiet"])
 
 
 def test_demo_sample_present():

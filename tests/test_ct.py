@@ -1,4 +1,4 @@
-"""Real micro-CT samples from ../shared/data/ct (skipped when absent)."""
+"""Real micro-CT samples (the folder of VOXPERM_CT_DIR; skipped, and listed, when absent)."""
 import numpy as np
 import pytest
 from conftest import FIBERFORM
@@ -10,12 +10,23 @@ VOXEL = 5.345e-6
 
 
 def test_berea_subcube_xyz(berea):
-    # Fast case of the full-sample test below (same code path, 80³ corner).
+    """Fast case of the full-sample test below (same code path, 80^3 corner), checked
+    against what must hold for any Stokes solution rather than a range of k:
+
+    * the outlet flux and the volume-mean velocity give the same k (Darcy's law two
+      ways); they differ only by the solver residual, so 1e-4 relative is loose for
+      rtol 1e-6 and catches a wrong area, length or unit;
+    * what flows in flows out (discrete mass conservation of the MAC scheme);
+    * the Reynolds number of a 1 Pa drop across 0.4 mm of sandstone is far below 1;
+    * k against the PNM of the same cube is in tests/test_pnm.py (another method).
+    """
     r = permeability(berea[:80, :80, :80], VOXEL, axis="all")
     for a in "xyz":
         ax = r.axes[a]
         assert ax.percolates and ax.converged and ax.relative_residual <= 1e-6
-        assert 10 < ax.k_mD < 1e5
+        assert ax.k_mean_velocity_m2 == pytest.approx(ax.k_m2, rel=1e-4)
+        assert ax.flux_in_m3s == pytest.approx(ax.flux_out_m3s, rel=1e-6)
+        assert 0 < ax.reynolds < 1e-3
 
 
 @pytest.mark.slow

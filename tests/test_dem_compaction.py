@@ -34,13 +34,15 @@ def test_parse_stresses_and_cli_errors(tmp_path, capsys):
 
 
 def test_stage_plot(tmp_path):
-    pytest.importorskip("matplotlib")
     from voxperm.dem.plots import plot_stages
     recs = [dict(stress_mpa=s, porosity=0.44 - 0.001 * s,
                  mean_inclination_deg={"plate": 40 - 0.1 * s, "elongated": 20 - 0.05 * s})
             for s in (0.0, 1.0, 2.0)]
     out = plot_stages(recs, tmp_path / "stages.png")
-    assert out.stat().st_size > 1000
+    import matplotlib.image as mpimg
+    img = mpimg.imread(out)
+    assert img.shape[:2] == (432, 1080)            # figsize 9 x 3.6 in at 120 dpi
+    assert img[..., :3].std() > 0.05               # drawn on, not a blank canvas
 
 
 def test_mean_inclination_over_all_non_spherical_grains():

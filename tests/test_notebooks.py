@@ -1,12 +1,11 @@
 """The FD-vs-PNM notebooks run top to bottom (small sizes) and draw their figures."""
 from pathlib import Path
 
+import matplotlib  # noqa: F401  (declared by the test extra: missing fails the run)
+import nbclient
+import nbformat
+import porespy  # noqa: F401
 import pytest
-
-nbformat = pytest.importorskip("nbformat")
-nbclient = pytest.importorskip("nbclient")
-pytest.importorskip("matplotlib")
-pytest.importorskip("porespy")
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

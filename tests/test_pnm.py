@@ -7,18 +7,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("porespy")
-pytest.importorskip("openpnm")
+import openpnm  # noqa: F401  (the test extra declares both: a missing one fails the run)
+import porespy  # noqa: F401
+from conftest import BEREA
 
-from voxperm.cli import main                      # noqa: E402
-from voxperm.io import read_image                 # noqa: E402
-from voxperm.compare import compare             # noqa: E402
-from voxperm.pnm import pnm_permeability  # noqa: E402
-from voxperm.stokes import permeability           # noqa: E402
+from voxperm.cli import main
+from voxperm.compare import compare
+from voxperm.io import read_image
+from voxperm.pnm import pnm_permeability
+from voxperm.stokes import permeability
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "data" / "sample_spheres.h5"
-BEREA = ROOT.parent / "shared" / "data" / "ct" / "berea_200.npz"
 
 
 @pytest.fixture(scope="module")
@@ -111,31 +111,53 @@ def test_cli_pnm_json_and_vtk(tmp_path, capsys):
 
 
 def test_compare_isolated_refine(sample):
-    """Each method in its own process: own time and peak memory; with --refine 2 the
-    FD extrapolation is the reference of the differences."""
+    """Each method in its own process, with its own time and peak memory; with refine=2
+    the FD extrapolation is the reference of the differences.  The reference and the
+    differences are recomputed here from the two FD levels (Richardson with the MAC
+    scheme's order 2: k + (k2 - k1) / 3) and the definition (k - k_ref) / k_ref."""
     sub = sample.pore[:24, :24, :24]
     c = compare(sub, sample.voxel_size, "z", refine=2, isolate=True)
     names = [r.method for r in c.rows]
     assert names[:3] == ["FD (MAC) x1 voxels", "FD (MAC) x2 voxels", "FD extrapolated"]
     assert names[3].startswith("PNM")
     assert c.reference == "FD extrapolated"
+    k1, k2, k_ext, k_pnm = (r.k_m2 for r in c.rows)
+    assert k_ext == pytest.approx(k2 + (k2 - k1) / 3, rel=1e-12)
     for r in c.rows:
         assert r.seconds > 0 and np.isfinite(r.k_m2)
-    assert c.rows[2].difference == 0.0
+        assert r.difference == pytest.approx((r.k_m2 - k_ext) / k_ext, rel=1e-12, abs=1e-15)
+    assert c.ratio_pnm_fd == pytest.approx(k_pnm / k1, rel=1e-12)      # the same image
+    # every isolated process holds at least the interpreter and numpy (> 50 MB resident)
     assert all(r.peak_memory_mb > 50 for r in c.rows if np.isfinite(r.peak_memory_mb))
-    assert 0.3 < c.ratio_pnm_fd < 3
 
 
-@pytest.mark.skipif(not BEREA.exists(), reason="Berea sample not in ../shared")
-def test_berea_pnm_xyz():
-    """The acceptance case: snow2 + StokesFlow on Berea 200^3 along x, y and z; FD gives
-    1539 / 1751 / 1753 mD (README benchmark)."""
-    with np.load(BEREA) as z:
-        pore = z["im"].astype(bool)
-    r = pnm_permeability(pore, 5.345e-6, "all")
-    for a, x in r.axes.items():
-        assert x.percolates and np.isfinite(x.k_m2) and x.k_m2 > 0, a
-        assert 300 < x.k_mD < 8000, (a, x.k_mD)
+@pytest.mark.slow
+def test_berea_pnm_xyz(berea):
+    """The acceptance case: snow2 + StokesFlow on Berea 200^3 along x, y and z, against
+    the FD solve of the same image (another method).  Published comparisons of
+    extracted networks with direct simulation on sandstones scatter by tens of per
+    cent (Bultreys et al. 2016, Adv. Water Resour. 94); 1.5x either way is the
+    tolerance (measured: PNM/FD 0.84 along z)."""
+    pn = pnm_permeability(berea, 5.345e-6, "all")
+    for a in "xyz":
+        fd = permeability(berea, 5.345e-6, axis=a).axes[a].k_m2
+        x = pn.axes[a]
+        assert x.percolates and np.isfinite(x.k_m2), a
+        assert 1 / 1.5 < x.k_m2 / fd < 1.5, (a, x.k_mD, fd / 9.869233e-16)
+
+
+def test_berea_subcube_pnm_against_fd():
+    """Fast case of the test above: the central 64^3 Berea sub-cube shipped in data/
+    (0.34 mm, a few grains across), PNM against FD along every axis.  A network of so
+    few pores is coarser than the full sample's, and snow2 networks are reported within
+    about a factor 2 of direct simulation on small sandstone volumes; factor 2 is the
+    tolerance.  Measured: PNM/FD 0.64 / 0.66 / 0.74 (x, y, z), consistently low, as on
+    the full sample (0.84 along z)."""
+    im = read_image(ROOT / "data" / "berea_64.npz")
+    pn = pnm_permeability(im.pore, im.voxel_size, "all")
+    fd = permeability(im.pore, im.voxel_size, axis="all")
+    for a in "xyz":
+        assert 0.5 < pn.axes[a].k_m2 / fd.axes[a].k_m2 < 2.0, (a, pn.axes[a].k_mD, fd.axes[a].k_mD)
 
 
 def test_high_porosity_fibres_positive_k():
@@ -149,18 +171,25 @@ def test_high_porosity_fibres_positive_k():
     assert sum(x.clipped_conduits for x in r.axes.values()) > 0
 
 
-def test_offscreen_render(tmp_path):
-    """The network file renders with pyvista off screen (skips where pyvista or an
-    OpenGL context is missing, e.g. CI without the viz extra)."""
-    pytest.importorskip("pyvista")
-    png = tmp_path / "net.png"
-    try:
-        rc = main(["pnm", str(SAMPLE), "--axis", "z", "--png", str(png)])
-    except Exception as e:  # pragma: no cover
-        pytest.skip(f"cannot render here: {e}")
-    if rc != 0:
-        pytest.skip("off-screen rendering unavailable here")
-    assert png.stat().st_size > 10_000
+def test_render_without_pyvista_names_the_extra(tmp_path, monkeypatch):
+    """Rendering needs pyvista (the viz extra, not the test extra): without it the
+    error says how to install it, and the CLI exits 2."""
+    import builtins
+
+    from voxperm.errors import MissingDependencyError
+    from voxperm.pnm.export import render_png
+
+    real = builtins.__import__
+
+    def no_pyvista(name, *a, **kw):
+        if name == "pyvista" or name.startswith("pyvista."):
+            raise ImportError("No module named 'pyvista'")
+        return real(name, *a, **kw)
+
+    monkeypatch.setattr(builtins, "__import__", no_pyvista)
+    with pytest.raises(MissingDependencyError, match=r"pip install -e \"\.\[viz\]\""):
+        render_png(tmp_path / "x.png", np.ones((4, 4, 4), bool), 1e-6)
+    assert main(["pnm", str(SAMPLE), "--axis", "z", "--png", str(tmp_path / "n.png")]) == 2
 
 
 def test_cli_compare_berea_subcube(capsys):

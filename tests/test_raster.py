@@ -37,6 +37,22 @@ def sphere_grains(xyzr, lo=None, hi=None, periodic=(False, False, False)):
                   np.zeros(n + 1, np.int64), np.zeros((0, 4)), lo=lo, hi=hi, periodic=periodic)
 
 
+def numpy_spheres(shape, h, origin, xyzr, period=None):
+    """Pore image of spheres by the voxel-centre test written out in numpy: the
+    reference for the numba kernels (a voxel is solid when its centre is inside or
+    on a sphere); ``period`` (3 lengths) adds the images across every face."""
+    axes = [origin[a] + (np.arange(shape[a]) + 0.5) * h for a in range(3)]
+    X, Y, Z = np.meshgrid(*axes, indexing="ij")
+    pore = np.ones(shape, bool)
+    shifts = [(0.0, 0.0, 0.0)] if period is None else \
+        [(i * period[0], j * period[1], k * period[2]) for i in (-1, 0, 1) for j in (-1, 0, 1)
+         for k in (-1, 0, 1)]
+    for x, y, z, r in xyzr:
+        for dx, dy, dz in shifts:
+            pore &= (X - x - dx) ** 2 + (Y - y - dy) ** 2 + (Z - z - dz) ** 2 > r * r
+    return pore
+
+
 # -- volumes and orientation -----------------------------------------------------------
 def test_sphere_volume_at_20_voxels():
     # 20 voxels across: the voxel-centre volume error is O(h^2/r^2) ~ 0.1 %; 1 % is the
@@ -92,8 +108,10 @@ def test_periodic_images_drawn():
     g = sphere_grains([[1.0, 5.0, 5.0, 2.0]], lo=[0, 0, 0], hi=[10, 10, 10], periodic=(True, True, True))
     r = rasterize(g, 0.5, [0, 0, 0], [10, 10, 10])
     assert not r.pore[-1, 10, 10]          # the part across x = 0 shows at x = 10
-    ref = spheres_to_image((20, 20, 20), [[2.0, 10.0, 10.0]], 4.0, periodic=True)
+    ref = numpy_spheres((20, 20, 20), 0.5, (0, 0, 0), [[1.0, 5.0, 5.0, 2.0]], period=(10, 10, 10))
     assert np.array_equal(r.pore, ref)
+    # spheres_to_image (voxel units) draws the same periodic sphere
+    assert np.array_equal(spheres_to_image((20, 20, 20), [[2.0, 10.0, 10.0]], 4.0, periodic=True), ref)
 
 
 # -- packings: clumps as pebbles or ellipsoids -------------------------------------------
@@ -118,9 +136,8 @@ def test_clump_as_pebbles_is_union_of_its_spheres(tmp_path):
     assert list(g.kind) == [CLUMP, CLUMP, SPHERE]
     h = 0.25e-6
     r = rasterize(g, h, [0, 0, 0], [30e-6, 30e-6, 20e-6])
-    ref = np.ones(r.pore.shape, bool)
-    for x, y, z, rad in asm.spheres_xyzr():   # one sphere at a time
-        ref &= spheres_to_image(r.pore.shape, [[x / h, y / h, z / h]], rad / h)
+    # the packing is periodic in x and y: pebbles near a face show on the other side
+    ref = numpy_spheres(r.pore.shape, h, r.origin, asm.spheres_xyzr(), period=(30e-6, 30e-6, 1.0))
     assert np.array_equal(r.pore, ref)
 
 

@@ -87,7 +87,6 @@ def test_resume_computes_nothing_again(quick_h, capsys):
 def test_dask_gives_the_serial_table(quick_h, tmp_path):
     """The same tasks on a 2-worker LocalCluster: the same k to 1e-10 (each solve uses
     one solver thread in both modes, so the results are in fact bit-identical)."""
-    pytest.importorskip("dask.distributed")
     out = tmp_path / "dask"
     out.mkdir()
     for f in ("packing.h5", "stages.h5", "study.json"):
@@ -112,7 +111,6 @@ def _die_once(marker, value):
 
 def test_killed_worker_is_retried(tmp_path):
     """A task whose worker dies is rerun by Dask on a fresh worker, and the rest finish."""
-    pytest.importorskip("dask.distributed")
     import sys
 
     import cloudpickle
