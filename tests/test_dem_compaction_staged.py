@@ -191,3 +191,31 @@ def test_stiffening_without_gravity_ramp(spheres_bed, tmp_path):
     other = CompactionConfig(stresses_mpa=(0.0, 1.0, 4.0, 8.0))
     with pytest.raises(ValueError, match="other compaction options"):
         compact(spheres_bed, other, tmp_path / "g.h5", resume=True, progress=False)
+
+
+def test_lateral_servo_loads_isotropically(spheres_bed, tmp_path):
+    """`--lateral servo`: the side walls are driven to the target too, so every wall
+    holds the same stress (within the 1 % stage tolerance): isotropic loading."""
+    out = tmp_path / "iso.h5"
+    recs = compact(spheres_bed, CompactionConfig(stresses_mpa=(0.0, 1.0), lateral="servo"), out,
+                   progress=False)
+    r = recs[-1]
+    assert r["converged"]
+    assert r["wall_stress_mpa"] == pytest.approx(1.0, rel=0.01)
+    assert len(r["lateral_wall_stress_mpa"]) == 4
+    for name, s in r["lateral_wall_stress_mpa"].items():
+        assert s == pytest.approx(1.0, rel=0.02), name
+
+
+def test_info_on_one_stage_of_a_stage_file(staged, capsys, tmp_path):
+    """`voxperm info stages.h5 --stage N` reports that stage, by index or by name."""
+    recs, out, _ = staged
+    js = tmp_path / "i.json"
+    assert main(["info", str(out), "--stage", "2", "--json", str(js)]) == 0
+    text = capsys.readouterr().out
+    assert f"{out}:002" in text
+    info = json.loads(js.read_text())
+    assert info["coordination_number"] == pytest.approx(recs[2]["coordination_number"], rel=1e-9)
+    assert main(["info", str(out), "--stage", "005", "--json", str(js)]) == 0
+    assert json.loads(js.read_text())["source"].endswith(":005")
+    assert main(["info", str(out), "--stage", "99"]) == 2

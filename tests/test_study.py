@@ -211,3 +211,56 @@ def test_quick_shenhu_anisotropy_and_its_trend_with_stress(tmp_path):
     new, ref = read_packing(out / "packing.h5"), read_packing(SHENHU_BED)
     box = float(np.max(ref.hi - ref.lo))
     assert np.max(np.abs(new.assembly.position - ref.assembly.position)) < 1e-9 * box
+
+
+def _copy_study(src, dst):
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_failed_tasks_are_listed_and_resume_finishes_them(quick_h, tmp_path, monkeypatch, capsys):
+    """A task that fails is listed in failures.json and report.md, the CLI exits 3, and a
+    rerun with --resume computes it and removes failures.json; the figures are PNG images."""
+    import matplotlib.image as mpimg
+
+    import voxperm.study.run as run
+
+    out = _copy_study(quick_h, tmp_path / "s")
+    (out / "solves" / "stage_001_y.json").unlink()
+
+    def broken(*a, **kw):
+        raise RuntimeError("solver machine on fire")
+
+    monkeypatch.setattr(run, "task_solve", broken)
+    rc = main(["study", str(HOMOGENEOUS), "--out", str(out), "--quick", "--workers", "0", "--quiet",
+               "--resume"])
+    assert rc == 3 and "1 tasks failed" in capsys.readouterr().err
+    failures = json.loads((out / "failures.json").read_text())
+    assert list(failures) == ["solve-001-y"] and "on fire" in failures["solve-001-y"]
+    assert "solve-001-y" in (out / "report.md").read_text()
+    monkeypatch.undo()
+    assert main(["study", str(HOMOGENEOUS), "--out", str(out), "--quick", "--workers", "0", "--quiet",
+                 "--resume"]) == 0
+    assert not (out / "failures.json").exists()
+    again = json.loads((out / "solves" / "stage_001_y.json").read_text())
+    ref = json.loads((quick_h / "solves" / "stage_001_y.json").read_text())
+    assert again["axes"]["y"]["k_m2"] == pytest.approx(ref["axes"]["y"]["k_m2"], rel=1e-10)
+    for fig in ("fig7_normalised_permeability.png", "fig9_permeability_anisotropy.png"):
+        img = mpimg.imread(out / fig)
+        assert img.ndim == 3 and img.shape[0] > 200 and img[..., :3].std() > 0.05
+
+
+def test_tasks_go_to_an_existing_scheduler(quick_h, tmp_path):
+    """`--scheduler ADDRESS`: the missing task runs on the cluster at that address and
+    gives the serial result."""
+    from dask.distributed import LocalCluster
+
+    out = _copy_study(quick_h, tmp_path / "s")
+    (out / "solves" / "stage_002_z.json").unlink()
+    cfg = load_study(HOMOGENEOUS, quick=True)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as c:
+        s = run_study(cfg, out, resume=True, scheduler=c.scheduler_address, progress=False,
+                      log=lambda *a: None)
+        assert s["failed_tasks"] == {}
+    ref = json.loads((quick_h / "summary.json").read_text())
+    assert s["stages"][2]["k_mD"]["z"] == pytest.approx(ref["stages"][2]["k_mD"]["z"], rel=1e-10)

@@ -12,8 +12,8 @@ The recipe (:func:`pnm_permeability`):
 2. geometry as in OpenPNM's tutorial *Working with extracted networks*:
    ``pore.diameter`` = ``pore.equivalent_diameter``, ``throat.diameter`` =
    ``throat.inscribed_diameter``, and the hydraulic size factors of the
-   ``pyramids_and_cuboids`` conduit model (choose another with ``model=``, any
-   function of ``openpnm.models.geometry.hydraulic_size_factors``);
+   ``pyramids_and_cuboids`` conduit model (choose another of
+   :data:`SIZE_FACTOR_MODELS` with ``model=``);
 3. for each flow axis, the boundary pores of the other axes (they span whole
    faces and would join pores the image does not join) and every pore not in
    a cluster that touches both the inlet and the outlet are trimmed (isolated
@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..errors import InputError, MissingDependencyError
+from ..errors import InputError, MissingDependencyError, NumericalError
 from ..io.images import ImageError, check_pore, parse_voxel_size
 from ..porespace import axis_index, flowing_fluid
 from ..units import MILLIDARCY_M2
@@ -45,10 +45,17 @@ __all__ = ["PNMAxis", "PNMResult", "extract_network", "pnm_permeability", "SIZE_
            "DEFAULT_MODEL"]
 
 DEFAULT_MODEL = "pyramids_and_cuboids"
-SIZE_FACTOR_MODELS = ("pyramids_and_cuboids", "cones_and_cylinders", "spheres_and_cylinders",
-                      "cubes_and_cuboids", "circles_and_rectangles", "squares_and_rectangles",
-                      "trapezoids_and_rectangles", "intersecting_cones", "intersecting_pyramids",
-                      "hybrid_cones_and_cylinders", "hybrid_pyramids_and_cuboids", "ncylinders_in_series")
+SIZE_FACTOR_MODELS = ("pyramids_and_cuboids", "cones_and_cylinders", "cubes_and_cuboids")
+"""OpenPNM's 3D hydraulic size-factor models that apply to any snow2 network.
+
+The others are left out on purpose (measured on the demo sample with OpenPNM 3.6):
+``circles_and_rectangles``, ``squares_and_rectangles`` and
+``trapezoids_and_rectangles`` are 2D models (k came out 10^6 times too high);
+``spheres_and_cylinders`` and ``ncylinders_in_series`` need every throat
+narrower than both its pores, which snow2's inscribed throat diameters do not
+guarantee; the ``intersecting_*`` and ``hybrid_*`` models failed to evaluate on
+these networks.  The three kept bracket the direct (FD) solution: cones and
+cylinders narrower than the pore space, cubes and cuboids wider."""
 
 
 def _import():
@@ -147,6 +154,8 @@ def extract_network(pore, voxel_size, axes=("x", "y", "z"), model: str = DEFAULT
         For an unknown model.
     ImageError
         For voxels that are not cubic.
+    NumericalError
+        When OpenPNM cannot evaluate the model on this network.
     """
     ps, op = _import()
     if model not in SIZE_FACTOR_MODELS:
@@ -165,6 +174,9 @@ def extract_network(pore, voxel_size, axes=("x", "y", "z"), model: str = DEFAULT
     pn.add_model(propname="throat.hydraulic_size_factors",
                  model=getattr(op.models.geometry.hydraulic_size_factors, model), regen_mode="deferred")
     pn.regenerate_models()
+    if "throat.hydraulic_size_factors" not in pn:
+        raise NumericalError(f"OpenPNM could not evaluate the size-factor model {model!r} on this "
+                             f"network: use another `model` ({', '.join(SIZE_FACTOR_MODELS)})")
     clip_size_factors(pn)
     return pn, time.perf_counter() - t
 
