@@ -88,3 +88,24 @@ def test_plain_import_loads_no_plotting_or_cluster_stack(code):
     r = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True,
                        check=True)
     assert r.stdout.strip() == ""
+
+
+def test_no_function_over_80_lines_outside_numba_kernels():
+    """Code lines of a function (its docstring left out); numba kernels are exempt, their
+    loops are kept whole for speed."""
+    import ast
+
+    long = []
+    for p in sorted((ROOT / "voxperm").rglob("*.py")):
+        for n in ast.walk(ast.parse(p.read_text())):
+            if not isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            if any("jit" in ast.unparse(d) for d in n.decorator_list):
+                continue
+            first = n.body[0]
+            has_doc = isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
+                and isinstance(first.value.value, str) and len(n.body) > 1
+            start = n.body[1].lineno if has_doc else first.lineno
+            if n.end_lineno - start + 1 > 80:
+                long.append(f"{p.relative_to(ROOT)}:{n.lineno} {n.name}")
+    assert long == []

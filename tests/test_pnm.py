@@ -9,7 +9,6 @@ import pytest
 
 import openpnm  # noqa: F401  (the test extra declares both: a missing one fails the run)
 import porespy  # noqa: F401
-from conftest import BEREA
 
 from voxperm.cli import main
 from voxperm.compare import compare

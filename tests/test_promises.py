@@ -11,7 +11,7 @@ from conftest import SAMPLE, slit
 
 from voxperm.cli import main
 from voxperm.generators import sc_sphere_array
-from voxperm.io import read_image, write_image
+from voxperm.io import read_image
 from voxperm.stokes import permeability, refine_study
 
 ROOT = Path(__file__).resolve().parents[1]

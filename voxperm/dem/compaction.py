@@ -407,11 +407,10 @@ def _write_stage(path, pk, cfg, sim, rec, index, source):
     """Append stage ``index`` to the stage file (copy, add, rename)."""
     import h5py
 
-    from ..io.images import atomic_path
+    from ..io.images import atomic_write
     from .packing import write_packing_group
 
-    tmp = atomic_path(path)
-    try:
+    with atomic_write(path) as tmp:
         if os.path.exists(path):
             shutil.copyfile(path, tmp)
         with h5py.File(tmp, "a") as f:
@@ -429,10 +428,6 @@ def _write_stage(path, pk, cfg, sim, rec, index, source):
             for k in ("stress_mpa", "wall_stress_mpa", "porosity", "coordination_number", "steps",
                       "seconds", "wall_z_m"):
                 g.attrs[k] = rec[k]
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _finished_stages(path, cfg):

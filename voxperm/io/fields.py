@@ -7,13 +7,12 @@ renamed.
 from __future__ import annotations
 
 import base64
-import os
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
-from .images import atomic_path
+from .images import atomic_write
 
 __all__ = ["write_fields", "write_image_vti", "write_network_vtp"]
 
@@ -79,8 +78,7 @@ def write_fields(path, pore, voxel_size, fields: dict, origin=(0.0, 0.0, 0.0)) -
     if ext in (".h5", ".hdf5"):
         import h5py
 
-        tmp = atomic_path(path)
-        try:
+        with atomic_write(path) as tmp:
             with h5py.File(tmp, "w") as f:
                 f.create_dataset("pore", data=pore.astype(np.uint8), compression="gzip")
                 f.attrs["voxel_size"] = np.asarray(voxel_size, dtype=float)
@@ -91,22 +89,13 @@ def write_fields(path, pore, voxel_size, fields: dict, origin=(0.0, 0.0, 0.0)) -
                     g.create_dataset("velocity", data=fl["velocity"], compression="gzip")
                     g.create_dataset("pressure", data=fl["pressure"], compression="gzip")
                     g.attrs["units"] = "velocity m/s, pressure Pa, cell-centred"
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
         written.append(path)
     elif ext == ".vti":
         for name, fl in fields.items():
             p = path if len(fields) == 1 else path.with_name(f"{path.stem}_{name}{path.suffix}")
-            tmp = atomic_path(p)
-            try:
+            with atomic_write(p) as tmp:
                 _write_vti(tmp, pore, voxel_size, origin,
                            {"velocity": fl["velocity"], "pressure": np.nan_to_num(fl["pressure"])})
-                os.replace(tmp, p)
-            finally:
-                if tmp.exists():
-                    tmp.unlink()
             written.append(p)
     else:
         raise InputError(f"unknown fields format {ext!r}: use .h5 or .vti")
@@ -134,13 +123,8 @@ def write_image_vti(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), arrays=None)
     Path
     """
     path = Path(path)
-    tmp = atomic_path(path)
-    try:
+    with atomic_write(path) as tmp:
         _write_vti(tmp, np.asarray(pore), voxel_size, origin, dict(arrays or {}))
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
@@ -189,11 +173,6 @@ def write_network_vtp(path, coords, conns, pore_data=None, throat_data=None) -> 
         lines.append(f"</{tag}>")
     lines += ["</Piece>", "</PolyData>", "</VTKFile>"]
     path = Path(path)
-    tmp = atomic_path(path)
-    try:
+    with atomic_write(path) as tmp:
         tmp.write_text("\n".join(lines))
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path

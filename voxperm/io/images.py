@@ -28,6 +28,7 @@ import json
 import os
 import re
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -107,16 +108,16 @@ def parse_voxel_size(value, what="voxel size") -> tuple:
         try:
             vals = [float(v) for v in value.replace(" ", "").split(",") if v]
         except ValueError:
-            raise ImageError(f"{what} {value!r} is not a number: pass metres, e.g. 5.345e-6 "
+            raise ImageError(f"{what} {value!r} is not a number: pass `voxel_size` in metres, e.g. 5.345e-6 "
                              "or 1e-6,1e-6,2e-6") from None
     else:
         vals = np.atleast_1d(np.asarray(value, dtype=float)).tolist()
     if len(vals) == 1:
         vals = vals * 3
     if len(vals) != 3:
-        raise ImageError(f"{what} needs one value or three (x, y, z), got {len(vals)}")
+        raise ImageError(f"{what} needs one value or three (x, y, z), got {len(vals)}: check `voxel_size`")
     if not all(np.isfinite(v) and v > 0 for v in vals):
-        raise ImageError(f"{what} must be positive and finite metres, got {vals}")
+        raise ImageError(f"{what} must be positive and finite metres, got {vals}: check `voxel_size`")
     return tuple(float(v) for v in vals)
 
 
@@ -408,6 +409,42 @@ def atomic_path(path):
     return Path(tmp)
 
 
+@contextmanager
+def atomic_write(path):
+    """Write a file under a temporary name and rename it onto ``path`` on success.
+
+    An existing file is replaced only by a complete new one; on an exception the
+    temporary file is removed and the old file is left as it was.
+
+    Parameters
+    ----------
+    path : str or Path
+        The final file; its folder is created when missing.
+
+    Yields
+    ------
+    Path
+        The temporary file to write (in the same folder, so the rename is atomic).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "a.txt"
+    >>> with atomic_write(p) as tmp:
+    ...     _ = tmp.write_text("done")
+    >>> p.read_text()
+    'done'
+    """
+    path = Path(path)
+    tmp = atomic_path(path)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def write_json(path, data) -> Path:
     """Write ``data`` as indented JSON, atomically (temporary file, then rename).
 
@@ -424,13 +461,8 @@ def write_json(path, data) -> Path:
         ``path``.
     """
     path = Path(path)
-    tmp = atomic_path(path)
-    try:
+    with atomic_write(path) as tmp:
         tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
@@ -474,8 +506,7 @@ def write_image(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), attrs=None, extr
     pore = check_pore(pore)
     vs = parse_voxel_size(voxel_size)
     path = Path(path)
-    tmp = atomic_path(path)
-    try:
+    with atomic_write(path) as tmp:
         with h5py.File(tmp, "w") as f:
             ds = f.create_dataset("image", data=pore.astype(np.uint8), compression="gzip",
                                   compression_opts=4, chunks=True)
@@ -488,8 +519,4 @@ def write_image(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), attrs=None, extr
             for k, v in (extra or {}).items():
                 f.create_dataset(k, data=np.asarray(v), compression="gzip", compression_opts=4,
                                  chunks=True)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path

@@ -28,7 +28,6 @@ columns, one row per line, ``#`` comment lines.
 from __future__ import annotations
 
 import json
-import os
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -37,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .images import atomic_path
+from .images import atomic_write
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "BODY_FIELDS", "WALL_FIELDS", "PackingError", "PackingArrays",
            "write_packing_group", "read_packing_group", "write_packing_file", "open_packing_group",
@@ -225,14 +224,9 @@ def write_packing_file(path, arrays: PackingArrays, seed=None) -> Path:
     import h5py
 
     path = Path(path)
-    tmp = atomic_path(path)
-    try:
+    with atomic_write(path) as tmp:
         with h5py.File(tmp, "w") as f:
             write_packing_group(f, arrays, seed)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
@@ -335,16 +329,11 @@ def write_table(path, columns, rows, formats=None) -> Path:
     path = Path(path)
     rows = np.asarray(rows)
     formats = formats or [".10e"] * len(columns)
-    tmp = atomic_path(path)
-    try:
+    with atomic_write(path) as tmp:
         with open(tmp, "w") as fh:
             fh.write(",".join(columns) + "\n")
             for row in rows:
                 fh.write(",".join(format(v, f) for v, f in zip(row.tolist(), formats)) + "\n")
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 

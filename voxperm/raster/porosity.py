@@ -122,7 +122,6 @@ def geometric_porosity(grains: Grains, lo, hi, samples: int = 20_000, seed: int 
     GeometricPorosity
         With the one-sigma Monte Carlo error of the non-exact parts.
     """
-    from scipy.spatial import cKDTree
 
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
@@ -161,10 +160,25 @@ def geometric_porosity(grains: Grains, lo, hi, samples: int = 20_000, seed: int 
         v, s2 = mc([idx[t]], [shift[t]], c[t] - R[t], c[t] + R[t])
         solid += v
         var += s2
-    # overlaps: V_union = sum V_i - integral of (c - 1)+ with c(x) the number of bodies
-    # holding x.  Each point with count c lies in c(c-1)/2 pair overlaps, so the pair
-    # integrals are taken with the weight 2/c: exact for any number of bodies at a point.
-    n_ov = 0
+    ov, ov_var, n_ov = _overlaps(grains, idx, shift, c, R, kind, inside, lo, hi, rng, samples)
+    solid -= ov
+    var += ov_var
+    phi = 1.0 - solid / box_volume
+    return GeometricPorosity(float(phi), float(np.sqrt(var) / box_volume), float(solid), box_volume,
+                             int(len(idx)), n_cut, n_ov)
+
+
+def _overlaps(grains, idx, shift, c, R, kind, inside, lo, hi, rng, samples):
+    """Volume (and its variance) to subtract for the overlaps between bodies.
+
+    V_union = sum V_i - integral of (c - 1)+ with c(x) the number of bodies holding x.
+    Each point with count c lies in c(c-1)/2 pair overlaps, so the pair integrals are
+    taken with the weight 2/c: exact for any number of bodies at a point.  Returns
+    ``(volume, variance, number of overlaps)``.
+    """
+    from scipy.spatial import cKDTree
+
+    solid, var, n_ov = 0.0, 0.0, 0
     if len(c) > 1:
         tree = cKDTree(c)
         Rmax = float(R.max())
@@ -201,7 +215,4 @@ def geometric_porosity(grains: Grains, lo, hi, samples: int = 20_000, seed: int 
             n_ov += 1
             solid -= vol * wgt.mean()
             var += vol * vol * wgt.var() / samples
-    phi = 1.0 - solid / box_volume
-    return GeometricPorosity(float(phi), float(np.sqrt(var) / box_volume), float(solid), box_volume,
-                             int(len(idx)), n_cut, n_ov)
-
+    return -solid, var, n_ov

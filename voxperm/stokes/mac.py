@@ -260,24 +260,8 @@ def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
     c = V / h**2
     g = V / h
 
-    # Pressure unknowns; periodic: pin one voxel per periodic cluster.
-    pmask = fluid.copy()
-    if periodic:
-        from ..porespace import _periodic_windings
-
-        labels, root, _ = _periodic_windings(fluid)
-        flat = labels.ravel()
-        r = root[flat]
-        r[flat == 0] = 0
-        roots, first = np.unique(r, return_index=True)
-        first = first[roots > 0]
-        pmask.ravel()[first] = False
-    pid = np.full(shape, -1, dtype=np.int64)
-    n_p = int(pmask.sum())
-    pid[pmask] = np.arange(n_p)
-
+    pid, n_p = _pressure_unknowns(fluid, periodic)
     A_list, G_list, fid_list, w_list, rhs_list = [], [], [], [], []
-    pad_mode = "wrap" if periodic else "constant"
     for d in range(3):
         lo, hi = _face_sides(fluid, d, periodic, axis)
         exists = lo & hi
@@ -289,39 +273,8 @@ def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
         w = np.ones(nu)
         if not periodic and d == axis:
             w[(coords[d] == 0) | (coords[d] == fshape[d] - 1)] = 0.5  # inlet/outlet half cells
-        # Neighbours through flat offsets in a one-cell padded copy (wrapped if periodic).
-        fidp = np.pad(fid, 1, mode=pad_mode, **({} if periodic else {"constant_values": -1}))
-        lop = np.pad(lo, 1, mode=pad_mode).ravel()
-        hip = np.pad(hi, 1, mode=pad_mode).ravel()
-        fidp = fidp.ravel()
-        pshape = tuple(n + 2 for n in fshape)
-        stride = (pshape[1] * pshape[2], pshape[2], 1)
-        base = ((coords[0] + 1) * pshape[1] + (coords[1] + 1)) * pshape[2] + (coords[2] + 1)
-        cols = np.empty((nu, 7), dtype=np.int64)
-        vals = np.empty((nu, 7))
-        kern.viscous_rows(base, coords[0], coords[1], coords[2], np.array(fshape, np.int64),
-                          np.array(stride, np.int64), fidp, lop, hip, w, np.asarray(c, float),
-                          d, -1 if axis is None else int(axis), periodic, wall == "mirror",
-                          cols, vals)
-        A_list.append(_rows_to_csr(cols, vals, nu))
-
-        # Gradient block (faces x pressures) and boundary pressure terms.
-        if periodic:
-            p_hi = pid[coords]
-            lo_c = list(coords)
-            lo_c[d] = (coords[d] - 1) % shape[d]
-            p_lo = pid[tuple(lo_c)]
-        else:
-            pad = [(0, 0)] * 3
-            pad[d] = (1, 1)
-            pp = np.pad(pid, pad, constant_values=-1)
-            p_lo = pp[coords]
-            hi_c = list(coords)
-            hi_c[d] = coords[d] + 1
-            p_hi = pp[tuple(hi_c)]
-        gcols = np.stack([p_hi, p_lo], axis=1)
-        gvals = np.tile([g[d], -g[d]], (nu, 1))
-        G_list.append(_rows_to_csr(gcols, gvals, n_p))
+        A_list.append(_viscous_block(fid, lo, hi, coords, w, c, d, axis, periodic, wall))
+        G_list.append(_gradient_block(pid, n_p, coords, g[d], d, periodic))
         rhs = np.zeros(nu)
         if periodic:
             if force == d:
@@ -336,3 +289,70 @@ def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
     return MacSystem(shape=tuple(shape), spacing=tuple(h), bc=bc, axis=axis, A=A_list,
                      G=G_list, face_index=fid_list, face_weight=w_list, pressure_index=pid,
                      rhs_u=rhs_list, fluid=fluid)
+
+
+def _pressure_unknowns(fluid, periodic):
+    """Pressure numbers of the fluid voxels (-1 elsewhere); periodic: one voxel of each
+    periodic cluster is pinned (no unknown), removing the constant null space."""
+    pmask = fluid.copy()
+    if periodic:
+        from ..porespace import _periodic_windings
+
+        labels, root, _ = _periodic_windings(fluid)
+        flat = labels.ravel()
+        r = root[flat]
+        r[flat == 0] = 0
+        roots, first = np.unique(r, return_index=True)
+        first = first[roots > 0]
+        pmask.ravel()[first] = False
+    pid = np.full(fluid.shape, -1, dtype=np.int64)
+    n_p = int(pmask.sum())
+    pid[pmask] = np.arange(n_p)
+    return pid, n_p
+
+
+def _viscous_block(fid, lo, hi, coords, w, c, d, axis, periodic, wall):
+    """The viscous rows of the faces normal to ``d`` (numba kernel ``viscous_rows``).
+
+    Neighbours are found through flat offsets in a one-cell padded copy of the
+    face numbers (wrapped if periodic)."""
+    pad_mode = "wrap" if periodic else "constant"
+    fshape = fid.shape
+    nu = len(w)
+    fidp = np.pad(fid, 1, mode=pad_mode, **({} if periodic else {"constant_values": -1}))
+    lop = np.pad(lo, 1, mode=pad_mode).ravel()
+    hip = np.pad(hi, 1, mode=pad_mode).ravel()
+    fidp = fidp.ravel()
+    pshape = tuple(n + 2 for n in fshape)
+    stride = (pshape[1] * pshape[2], pshape[2], 1)
+    base = ((coords[0] + 1) * pshape[1] + (coords[1] + 1)) * pshape[2] + (coords[2] + 1)
+    cols = np.empty((nu, 7), dtype=np.int64)
+    vals = np.empty((nu, 7))
+    kern.viscous_rows(base, coords[0], coords[1], coords[2], np.array(fshape, np.int64),
+                      np.array(stride, np.int64), fidp, lop, hip, w, np.asarray(c, float),
+                      d, -1 if axis is None else int(axis), periodic, wall == "mirror",
+                      cols, vals)
+    return _rows_to_csr(cols, vals, nu)
+
+
+def _gradient_block(pid, n_p, coords, g, d, periodic):
+    """The pressure gradient of the faces normal to ``d``: +g on the pressure above the
+    face, -g below it (none outside the image: the boundary pressure is in the rhs)."""
+    shape = pid.shape
+    nu = len(coords[0])
+    if periodic:
+        p_hi = pid[coords]
+        lo_c = list(coords)
+        lo_c[d] = (coords[d] - 1) % shape[d]
+        p_lo = pid[tuple(lo_c)]
+    else:
+        pad = [(0, 0)] * 3
+        pad[d] = (1, 1)
+        pp = np.pad(pid, pad, constant_values=-1)
+        p_lo = pp[coords]
+        hi_c = list(coords)
+        hi_c[d] = coords[d] + 1
+        p_hi = pp[tuple(hi_c)]
+    gcols = np.stack([p_hi, p_lo], axis=1)
+    gvals = np.tile([g, -g], (nu, 1))
+    return _rows_to_csr(gcols, gvals, n_p)

@@ -279,45 +279,19 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
     pore = check_pore(pore)
     vs = parse_voxel_size(voxel_size)
     mu = _check_positive(viscosity, "viscosity", "pass `viscosity` in Pa s, e.g. 1e-3 for water")
-    if bc not in ("walls", "periodic"):
-        raise ImageError(f"unknown boundary condition {bc!r}: use `bc` walls or periodic")
-    if fluid not in ("liquid", "gas"):
-        raise ImageError(f"unknown fluid {fluid!r}: use `fluid` liquid or gas")
-    if not pore.any():
-        raise ImageError("image has no pore voxels (all solid): check `pore_value` or `threshold`")
-    if bc == "periodic" and pore.all():
-        raise ImageError("image has no solid voxels: with `bc` periodic the permeability is "
-                         "infinite; use `bc` walls for an empty box")
-    if fluid == "liquid":
-        p_in = 1.0 if p_in is None else float(p_in)
-        p_out = 0.0 if p_out is None else float(p_out)
-        if not p_in > p_out:
-            raise ImageError(f"`p_in` ({p_in}) must exceed `p_out` ({p_out})")
-        drive = p_in - p_out
-        rho = 1000.0 if density is None else float(density)
-    else:
-        p_in = 1.1 * P_ATM if p_in is None else float(p_in)
-        p_out = P_ATM if p_out is None else float(p_out)
-        if not (p_in > p_out > 0):
-            raise ImageError(f"gas needs absolute pressures `p_in` > `p_out` > 0 Pa, got "
-                             f"{p_in} and {p_out}")
-        drive = (p_in**2 - p_out**2) / (2 * P_ATM)
-        rho = (0.5 * (p_in + p_out) * 0.028964 / (8.314462 * 293.15)) if density is None else float(density)
+    _check_image(pore, bc, fluid)
+    p_in, p_out, drive, rho = _drive(fluid, p_in, p_out, density)
     axes = _axes_list(axis)
     h_ref = min(vs)
     spacing = tuple(v / h_ref for v in vs)
-    shape = pore.shape
-    porosity = float(pore.mean())
-    n_total = pore.size
+    flow = _Flow(pore.shape, spacing, h_ref, bc, fluid, mu, rho, drive, p_out)
+    solver = _AxisSolver(rtol, maxiter, schur, progress, reuse=bc == "periodic" and len(axes) > 1)
     results, fields = {}, {}
     tensor = np.zeros((3, 3)) if (bc == "periodic" and len(axes) == 3) else None
-    cache = {}
-    ws = None
     for a in axes:
         name = AXES[a]
         t0 = time.perf_counter()
         conn = flowing_fluid(pore, a) if bc == "walls" else percolating_fluid_periodic(pore, a)
-        cporo = float(conn.sum()) / n_total
         if not conn.any():
             results[name] = AxisResult(
                 axis=name, k_m2=0.0, k_mD=0.0, percolates=False, connected_porosity=0.0,
@@ -328,33 +302,104 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
             system = assemble(conn, "walls", axis=a, spacing=spacing, wall=wall)
         else:
             system = assemble(conn, "periodic", force=a, spacing=spacing, wall=wall)
-        key = conn.tobytes() if bc == "periodic" else None
+        x, info = solver.solve(system, conn.tobytes() if bc == "periodic" else None, name)
+        us, p = system.split(x)
+        m = flow.measure(system, us, a)
+        if tensor is not None:
+            tensor[:, a] = m["column"]
+        results[name] = flow.axis_result(name, system, us, a, m, info,
+                                         float(conn.sum()) / pore.size, time.perf_counter() - t0)
+        if return_fields:
+            fields[name] = flow.fields(system, us, p, m["L_ref"])
+    return PermeabilityResult(shape=tuple(pore.shape), voxel_size_m=vs, porosity=float(pore.mean()),
+                              bc=bc, axes=results, tensor_m2=None if tensor is None else tensor.tolist(),
+                              peak_memory_mb=peak_memory_mb(), fluid=fluid, viscosity_pa_s=mu,
+                              p_in_pa=p_in, p_out_pa=p_out,
+                              fields=fields if return_fields else None)
+
+
+def _check_image(pore, bc, fluid):
+    if bc not in ("walls", "periodic"):
+        raise ImageError(f"unknown boundary condition {bc!r}: use `bc` walls or periodic")
+    if fluid not in ("liquid", "gas"):
+        raise ImageError(f"unknown fluid {fluid!r}: use `fluid` liquid or gas")
+    if not pore.any():
+        raise ImageError("image has no pore voxels (all solid): check `pore_value` or `threshold`")
+    if bc == "periodic" and pore.all():
+        raise ImageError("image has no solid voxels: with `bc` periodic the permeability is "
+                         "infinite; use `bc` walls for an empty box")
+
+
+def _drive(fluid, p_in, p_out, density):
+    """Pressures, the drive of the Darcy form (eq. 7 or 8) and the density."""
+    if fluid == "liquid":
+        p_in = 1.0 if p_in is None else float(p_in)
+        p_out = 0.0 if p_out is None else float(p_out)
+        if not p_in > p_out:
+            raise ImageError(f"`p_in` ({p_in}) must exceed `p_out` ({p_out})")
+        rho = 1000.0 if density is None else float(density)
+        return p_in, p_out, p_in - p_out, rho
+    p_in = 1.1 * P_ATM if p_in is None else float(p_in)
+    p_out = P_ATM if p_out is None else float(p_out)
+    if not (p_in > p_out > 0):
+        raise ImageError(f"gas needs absolute pressures `p_in` > `p_out` > 0 Pa, got "
+                         f"{p_in} and {p_out}")
+    rho = (0.5 * (p_in + p_out) * 0.028964 / (8.314462 * 293.15)) if density is None else float(density)
+    return p_in, p_out, (p_in**2 - p_out**2) / (2 * P_ATM), rho
+
+
+class _AxisSolver:
+    """Preconditioner and GMRES basis across the axes of one call.
+
+    A periodic image has the same matrix for every forcing direction on the
+    same cluster, so its preconditioner and basis are reused; with walls each
+    axis has other unknowns and the basis is freed before the next set-up.
+    """
+
+    def __init__(self, rtol, maxiter, schur, progress, reuse):
+        self.rtol, self.maxiter, self.schur, self.progress = rtol, maxiter, schur, progress
+        self.reuse = reuse
+        self.cache, self.ws = {}, None
+
+    def solve(self, system, key, name):
         ts = time.perf_counter()
-        precision = precision_for(rtol)
-        if ws is None or ws.n != system.dofs:
-            ws = None   # free the old basis before the new one is allocated
-            ws = krylov_workspace(system.dofs, precision)
-        pre = cache.get(key) if key is not None else None
+        precision = precision_for(self.rtol)
+        if self.ws is None or self.ws.n != system.dofs:
+            self.ws = None   # free the old basis before the new one is allocated
+            self.ws = krylov_workspace(system.dofs, precision)
+        pre = self.cache.get(key) if key is not None else None
         if pre is None:
-            pre = build_preconditioner(system, schur, precision, ws)
-            if key is not None and len(axes) > 1:
-                # the matrix is the same for every forcing direction on the same cluster
-                cache = {key: pre}
+            pre = build_preconditioner(system, self.schur, precision, self.ws)
+            if key is not None and self.reuse:
+                self.cache = {key: pre}
         setup = time.perf_counter() - ts
         system.release_matrices()
-        x, info = solve_system(system, rtol=rtol, maxiter=maxiter, schur=schur,
-                               preconditioner=pre, progress=progress, label=name, workspace=ws)
+        x, info = solve_system(system, rtol=self.rtol, maxiter=self.maxiter, schur=self.schur,
+                               preconditioner=pre, progress=self.progress, label=name,
+                               workspace=self.ws)
         if key is None:   # walls: the next axis has other unknowns, so free the basis before its
-            ws = None     # set-up; periodic: the next direction reuses it, pages already mapped
+            self.ws = None  # set-up; periodic: the next direction reuses it, pages already mapped
         info.setup_seconds += setup
-        us, p = system.split(x)
-        n_a = shape[a]
-        L_ref = n_a * spacing[a]
+        return x, info
+
+
+class _Flow:
+    """From a solution in reference units to fluxes, k and fields in SI units."""
+
+    def __init__(self, shape, spacing, h_ref, bc, fluid, mu, rho, drive, p_out):
+        self.shape, self.spacing, self.h_ref, self.bc, self.fluid = shape, spacing, h_ref, bc, fluid
+        self.mu, self.rho, self.drive, self.p_out = mu, rho, drive, p_out
+
+    def measure(self, system, us, a):
+        """Plane fluxes, k by the outlet flux and by the mean velocity (reference units)."""
+        shape, spacing = self.shape, self.spacing
+        L_ref = shape[a] * spacing[a]
         A_ref = float(np.prod([shape[e] * spacing[e] for e in range(3) if e != a]))
-        V_box = n_total * system.cell_volume
+        V_box = int(np.prod(shape)) * system.cell_volume
         planes = _plane_fluxes(system, us[a], a)
         mean_u = (us[a] * system.face_weight[a]).sum() * system.cell_volume / V_box
-        if bc == "walls":
+        column = None
+        if self.bc == "walls":
             q_in, q_out = planes[0], planes[-1]
             k_ref = q_out * L_ref / A_ref  # unit pressure drop, unit viscosity
             k_mv = mean_u * L_ref
@@ -363,53 +408,52 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
             k_ref = mean_u  # unit body force
             k_mv = planes.mean() / A_ref
             column = [float((us[i] * system.face_weight[i]).sum() * system.cell_volume / V_box)
-                      * h_ref**2 for i in range(3)]
-            if tensor is not None:
-                tensor[:, a] = column
+                      * self.h_ref**2 for i in range(3)]
         spread = (planes.max() - planes.min()) / max(abs(planes).max(), 1e-300)
-        k = k_ref * h_ref**2
+        return dict(L_ref=L_ref, A_ref=A_ref, q_in=q_in, q_out=q_out, k_ref=k_ref, k_mv=k_mv,
+                    column=column, spread=spread)
+
+    def axis_result(self, name, system, us, a, m, info, cporo, seconds):
+        """The :class:`AxisResult` of one solved axis."""
+        h_ref, mu, drive = self.h_ref, self.mu, self.drive
+        k = m["k_ref"] * h_ref**2
         # physical flow of the requested drive: Q = k A dP / (mu L)
-        L_phys, A_phys = L_ref * h_ref, A_ref * h_ref**2
+        L_phys, A_phys = m["L_ref"] * h_ref, m["A_ref"] * h_ref**2
         scale = A_phys * drive / (mu * L_phys)
         q_darcy = k * drive / (mu * L_phys)
         thin = thin_channel_fraction(system, us[a], a)
         extra = {"thin_channel_fraction": thin}
-        if bc == "periodic":
-            extra["tensor_column_m2"] = column  # mean flux of each component, per forcing
+        if self.bc == "periodic":
+            extra["tensor_column_m2"] = m["column"]  # mean flux of each component, per forcing
         message = ""
         if thin > 0.25:
             message = (f"{thin:.0%} of the flow along {name} passes through one-voxel-wide "
                        "channels, where the MAC scheme over-predicts k (up to 3.6x): image at a "
                        "finer voxel size, or check the error with `refine` 2")
-        if fluid == "gas":
+        if self.fluid == "gas":
             q0 = k * scale
-            extra.update({"flux_reference_m3s": q0, "flux_outlet_at_p_out_m3s": q0 * P_ATM / p_out})
-        results[name] = AxisResult(
+            extra.update({"flux_reference_m3s": q0, "flux_outlet_at_p_out_m3s": q0 * P_ATM / self.p_out})
+        q_in, q_out = m["q_in"], m["q_out"]
+        return AxisResult(
             axis=name, k_m2=k, k_mD=k / MILLIDARCY_M2, percolates=True, connected_porosity=cporo,
             iterations=info.iterations, relative_residual=info.relative_residual,
-            converged=info.converged, seconds=time.perf_counter() - t0,
+            converged=info.converged, seconds=seconds,
             setup_seconds=info.setup_seconds, dofs=info.dofs,
-            k_mean_velocity_m2=k_mv * h_ref**2, flux_in_m3s=(q_in / q_out) * k * scale if q_out else 0.0,
-            flux_out_m3s=k * scale, mass_balance_error=float(spread),
-            reynolds=rho * q_darcy * np.sqrt(k) / mu, message=message, extra=extra)
-        if return_fields:
-            vel, pres = cell_fields(system, us, p)
-            # reference pressure scale: the drive across the box (walls) or the
-            # body force times one reference length (periodic)
-            p_scale = drive if bc == "walls" else drive / L_ref
-            phi = pres * p_scale
-            if fluid == "gas":
-                phi_out = p_out**2 / (2 * P_ATM) if bc == "walls" else 0.0
-                pres = np.sqrt(np.maximum(2 * P_ATM * (phi + phi_out), 0.0))
-            else:
-                pres = phi + (p_out if bc == "walls" else 0.0)
-            fields[name] = {"velocity": vel * p_scale * h_ref / mu, "pressure": pres}
-    if tensor is not None:
-        tensor_list = tensor.tolist()
-    else:
-        tensor_list = None
-    return PermeabilityResult(shape=tuple(shape), voxel_size_m=vs, porosity=porosity, bc=bc,
-                              axes=results, tensor_m2=tensor_list,
-                              peak_memory_mb=peak_memory_mb(), fluid=fluid, viscosity_pa_s=mu,
-                              p_in_pa=p_in, p_out_pa=p_out,
-                              fields=fields if return_fields else None)
+            k_mean_velocity_m2=m["k_mv"] * h_ref**2,
+            flux_in_m3s=(q_in / q_out) * k * scale if q_out else 0.0,
+            flux_out_m3s=k * scale, mass_balance_error=float(m["spread"]),
+            reynolds=self.rho * q_darcy * np.sqrt(k) / mu, message=message, extra=extra)
+
+    def fields(self, system, us, p, L_ref):
+        """Cell-centred velocity (m/s) and pressure (Pa) of one solved axis."""
+        vel, pres = cell_fields(system, us, p)
+        # reference pressure scale: the drive across the box (walls) or the
+        # body force times one reference length (periodic)
+        p_scale = self.drive if self.bc == "walls" else self.drive / L_ref
+        phi = pres * p_scale
+        if self.fluid == "gas":
+            phi_out = self.p_out**2 / (2 * P_ATM) if self.bc == "walls" else 0.0
+            pres = np.sqrt(np.maximum(2 * P_ATM * (phi + phi_out), 0.0))
+        else:
+            pres = phi + (self.p_out if self.bc == "walls" else 0.0)
+        return {"velocity": vel * p_scale * self.h_ref / self.mu, "pressure": pres}

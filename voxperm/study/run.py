@@ -299,16 +299,37 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
     >>> summary = run_study(cfg, "study_quick", workers=0)                # doctest: +SKIP
     >>> [round(s["ai"], 2) for s in summary["stages"]]                    # doctest: +SKIP
     """
-    from ..dem.compaction import CompactionConfig, compact
-    from ..dem.config import with_later_defaults
-    from ..dem.packing import read_packing, write_packing
-    from ..dem.pluviation import pluviate
     from .report import analyse, write_report
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "images").mkdir(exist_ok=True)
-    (out / "solves").mkdir(exist_ok=True)
+    for d in (out, out / "images", out / "solves"):
+        d.mkdir(parents=True, exist_ok=True)
+    _claim_folder(out, cfg, resume)
+    times = {}
+    t = time.perf_counter()
+    pack_path = _packing_step(out, cfg, progress, log)
+    times["pluviation_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    stages_path, records = _compaction_step(out, cfg, pack_path, progress)
+    times["compaction_s"] = time.perf_counter() - t
+    log(f"compaction: {len(records)} stages, {times['compaction_s']:.0f} s")
+    t = time.perf_counter()
+    failures = _task_step(out, cfg, stages_path, len(records), scheduler, workers, progress, log)
+    times["tasks_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    summary = analyse(cfg, out, records)
+    summary["times_s"] = times
+    summary["failed_tasks"] = failures
+    write_report(cfg, out, summary)
+    times["analysis_s"] = time.perf_counter() - t
+    write_json(out / "summary.json", summary)
+    return summary
+
+
+def _claim_folder(out, cfg, resume):
+    """Refuse a folder that holds another study (or any study without ``resume``)."""
+    from ..dem.config import with_later_defaults
+
     cfg_json = out / "study.json"
     if cfg_json.exists() and resume:
         old = json.loads(cfg_json.read_text())
@@ -325,29 +346,39 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
         raise InputError(f"{out} already holds a study: pass `resume` to continue it or choose "
                          "another `out_dir`")
     write_json(cfg_json, dict(config=cfg.to_dict()))
-    times = {}
-    # 1. packing
+
+
+def _packing_step(out, cfg, progress, log):
+    """DIR/packing.h5: the config's packing copied, or a pluviation run (skipped if there)."""
+    from ..dem.packing import read_packing, write_packing
+    from ..dem.pluviation import pluviate
+
     pack_path = out / "packing.h5"
+    if pack_path.exists():
+        return pack_path
     t = time.perf_counter()
-    if not pack_path.exists():
-        if cfg.packing:
-            pk = read_packing(cfg.packing)
-            write_packing(pack_path, pk.assembly, pk.lo, pk.hi, pk.periodic, pk.walls, pk.config,
-                          pk.stats, pk.log)
-            log(f"packing: copied {cfg.packing}")
-        else:
-            res = pluviate(cfg.pack, progress=progress)
-            s = res.simulation
-            write_packing(pack_path, res.assembly, s.lo, s.hi, s.periodic, s.walls,
-                          cfg.pack.to_dict(), res.stats, res.log, seed=cfg.pack.seed)
-            log(f"pluviation: {cfg.pack.n_particles} grains, settled={res.settled}, "
-                f"{time.perf_counter() - t:.0f} s")
-            if not res.settled:
-                raise NotSettledError("the pluviation did not settle within its max_time; raise "
-                                   "[stop] max_time in the config and rerun with `resume`")
-    times["pluviation_s"] = time.perf_counter() - t
-    # 2. compaction
-    t = time.perf_counter()
+    if cfg.packing:
+        pk = read_packing(cfg.packing)
+        write_packing(pack_path, pk.assembly, pk.lo, pk.hi, pk.periodic, pk.walls, pk.config,
+                      pk.stats, pk.log)
+        log(f"packing: copied {cfg.packing}")
+        return pack_path
+    res = pluviate(cfg.pack, progress=progress)
+    s = res.simulation
+    write_packing(pack_path, res.assembly, s.lo, s.hi, s.periodic, s.walls,
+                  cfg.pack.to_dict(), res.stats, res.log, seed=cfg.pack.seed)
+    log(f"pluviation: {cfg.pack.n_particles} grains, settled={res.settled}, "
+        f"{time.perf_counter() - t:.0f} s")
+    if not res.settled:
+        raise NotSettledError("the pluviation did not settle within its max_time; raise "
+                              "[stop] max_time in the config and rerun with `resume`")
+    return pack_path
+
+
+def _compaction_step(out, cfg, pack_path, progress):
+    """DIR/stages.h5 and stages.json (finished stages are kept)."""
+    from ..dem.compaction import CompactionConfig, compact
+
     stages_path = out / "stages.h5"
     ccfg = CompactionConfig(stresses_mpa=tuple(cfg.stresses_mpa), youngs_modulus=cfg.youngs_modulus,
                             max_steps_per_stage=cfg.max_steps_per_stage,
@@ -355,16 +386,17 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
     records = compact(str(pack_path), ccfg, str(stages_path), resume=stages_path.exists(),
                       progress=progress)
     write_json(out / "stages.json", records)
-    times["compaction_s"] = time.perf_counter() - t
-    log(f"compaction: {len(records)} stages, {times['compaction_s']:.0f} s")
-    # 3.-4. images and solves as tasks
-    t = time.perf_counter()
+    return stages_path, records
+
+
+def _jobs(out, cfg, stages_path, n_stages):
+    """One image task per stage, one solve task per (stage, axis) after it."""
     img_params = dict(cube=cfg.cube, margin=cfg.margin, voxel_size=cfg.voxel_size,
                       voxels_per_diameter=cfg.voxels_per_diameter, draw=cfg.draw)
     solve_params = dict(rtol=cfg.rtol, viscosity=cfg.viscosity)
-    centres = material_centres(stages_path, len(records), cfg.cube)
+    centres = material_centres(stages_path, n_stages, cfg.cube)
     jobs = []
-    for i in range(len(records)):
+    for i in range(n_stages):
         img = out / "images" / f"stage_{_stage_name(i)}.h5"
         ikey = f"image-{_stage_name(i)}"
         params = dict(img_params, center=centres[i])
@@ -373,32 +405,31 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
             sj = out / "solves" / f"stage_{_stage_name(i)}_{a}.json"
             jobs.append((f"solve-{_stage_name(i)}-{a}", task_solve,
                          (str(img), a, str(sj), solve_params, cfg.solve_threads, cfg.pnm), [ikey]))
+    return jobs
+
+
+def _task_step(out, cfg, stages_path, n_stages, scheduler, workers, progress, log):
+    """Run the image and solve tasks not done yet; failures go to DIR/failures.json."""
+    jobs = _jobs(out, cfg, stages_path, n_stages)
     todo = [j for j in jobs if not _done(j)]
     log(f"tasks: {len(jobs)} ({len(jobs) - len(todo)} already done)")
     bar = None
     if progress and todo:
         from tqdm import tqdm
         bar = tqdm(total=len(todo), unit="task", desc="images and solves")
-    _, failures = run_tasks(todo, scheduler=scheduler, workers=workers,
-                            progress=(lambda k: bar.update(1)) if bar else None)
-    if bar:
-        bar.close()
-    times["tasks_s"] = time.perf_counter() - t
+    try:
+        _, failures = run_tasks(todo, scheduler=scheduler, workers=workers,
+                                progress=(lambda k: bar.update(1)) if bar else None)
+    finally:
+        if bar:
+            bar.close()
     if failures:
         write_json(out / "failures.json", failures)
         for k, why in failures.items():
             log(f"task {k} failed: {why}")
     elif (out / "failures.json").exists():
         (out / "failures.json").unlink()
-    # 5. analysis
-    t = time.perf_counter()
-    summary = analyse(cfg, out, records)
-    summary["times_s"] = times
-    summary["failed_tasks"] = failures
-    write_report(cfg, out, summary)
-    times["analysis_s"] = time.perf_counter() - t
-    write_json(out / "summary.json", summary)
-    return summary
+    return failures
 
 
 def _done(job):
