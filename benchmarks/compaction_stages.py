@@ -64,10 +64,10 @@ def main():
     t0 = time.perf_counter()
 
     def show(r):
-        inc = ", ".join(f"{k} {v:.1f}" for k, v in r["mean_inclination_deg"].items())
-        print(f"{r['stress_mpa']:5.1f} MPa  wall {r['wall_stress_mpa']:8.4f}  porosity "
-              f"{r['porosity']:.5f}  Z {r['coordination_number']:.2f}  incl [{inc}]  "
-              f"steps {r['steps']:7d}  {r['seconds']:7.1f} s  (total {time.perf_counter() - t0:.0f} s)",
+        inc = ", ".join(f"{k} {v:.1f}" for k, v in r.mean_inclination_deg.items())
+        print(f"{r.stress_mpa:5.1f} MPa  wall {r.wall_stress_mpa:8.4f}  porosity "
+              f"{r.porosity:.5f}  Z {r.coordination_number:.2f}  incl [{inc}]  "
+              f"steps {r.steps:7d}  {r.seconds:7.1f} s  (total {time.perf_counter() - t0:.0f} s)",
               flush=True)
 
     recs = compact(pk, CompactionConfig(youngs_modulus=args.youngs_modulus), args.out, progress=False,
@@ -75,14 +75,15 @@ def main():
     total = time.perf_counter() - t0
     print(f"\nwhole loading, {len(recs)} stages: {total:.0f} s (target < 900 s); E = "
           f"{args.youngs_modulus:.3g} Pa, mean overlap at the last stage "
-          f"{recs[-1]['mean_overlap_ratio']:.2%} of r (max {recs[-1]['max_overlap_ratio']:.2%})")
+          f"{recs[-1].mean_overlap_ratio:.2%} of r (max {recs[-1].max_overlap_ratio:.2%})")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(dict(pluviation_s=t_pack, loading_s=total,
-                           stages=[{k: r[k] for k in ("stress_mpa", "wall_stress_mpa", "porosity",
-                                                      "mean_inclination_deg", "steps", "seconds",
-                                                      "converged", "mean_overlap_ratio",
-                                                      "kn_mean") if k in r} for r in recs],
+                           stages=[{k: v for k, v in r.to_dict().items()
+                                    if k in ("stress_mpa", "wall_stress_mpa", "porosity",
+                                             "mean_inclination_deg", "steps", "seconds",
+                                             "converged", "mean_overlap_ratio", "kn_mean")}
+                                   for r in recs],
                            youngs_modulus=args.youngs_modulus),
                       f, indent=2)
     return 0

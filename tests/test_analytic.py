@@ -52,7 +52,7 @@ def test_refine_study_extrapolates_duct():
     e = est["x"]
     assert abs(e.k_extrapolated / k_exact - 1) < 0.2 * abs(fine / k_exact - 1)
     assert e.order == 2.0
-    assert results[-1].axes["x"].extra["error_estimate"] == pytest.approx(
+    assert results[-1].axes["x"].refinement.error_estimate == pytest.approx(
         abs(fine - e.k_extrapolated) / e.k_extrapolated)
 
 

@@ -34,9 +34,10 @@ def test_parse_stresses_and_cli_errors(tmp_path, capsys):
 
 
 def test_stage_plot(tmp_path):
+    from voxperm.dem.compaction import StageRecord
     from voxperm.dem.plots import plot_stages
-    recs = [dict(stress_mpa=s, porosity=0.44 - 0.001 * s,
-                 mean_inclination_deg={"plate": 40 - 0.1 * s, "elongated": 20 - 0.05 * s})
+    recs = [StageRecord(stress_mpa=s, porosity=0.44 - 0.001 * s,
+                        mean_inclination_deg={"plate": 40 - 0.1 * s, "elongated": 20 - 0.05 * s})
             for s in (0.0, 1.0, 2.0)]
     out = plot_stages(recs, tmp_path / "stages.png")
     import matplotlib.image as mpimg
@@ -88,11 +89,12 @@ def test_stage_table_shows_the_non_spherical_mean():
     import io
 
     from voxperm.cli.dem import _stage_table
+    from voxperm.dem.compaction import StageRecord
 
     base = dict(wall_stress_mpa=0.0, love_weber_zz_mpa=0.0, porosity=0.5, coordination_number=4.0,
                 steps=10, seconds=1.0, mean_inclination_deg={"plate": 34.0, "rod": 16.0})
-    recs = [dict(base, stress_mpa=0.0, mean_inclination_non_spherical_deg=28.5),
-            dict(base, stress_mpa=1.0)]   # a record from before the field: left blank
+    recs = [StageRecord.from_dict(dict(base, stress_mpa=0.0, mean_inclination_non_spherical_deg=28.5)),
+            StageRecord.from_dict(dict(base, stress_mpa=1.0))]   # from before the field: blank
     out = io.StringIO()
     _stage_table(recs, out)
     head, first, second = out.getvalue().splitlines()

@@ -45,9 +45,9 @@ def staged(spheres_bed, tmp_path_factory):
 def test_wall_reaches_and_holds_each_target(staged):
     recs, out, cfg = staged
     for r in recs[1:]:
-        assert r["converged"]
+        assert r.converged
         # within the 1 % tolerance at two consecutive checks (held, not passed through)
-        assert r["wall_stress_mpa"] == pytest.approx(r["stress_mpa"], rel=0.01)
+        assert r.wall_stress_mpa == pytest.approx(r.stress_mpa, rel=0.01)
 
 
 def test_love_weber_matches_wall_stress(staged):
@@ -55,13 +55,13 @@ def test_love_weber_matches_wall_stress(staged):
     # equals the wall stress (self-weight adds ~1e-5 MPa): within 3 %.
     recs, _, _ = staged
     for r in recs[1:]:
-        assert r["love_weber_zz_mpa"] == pytest.approx(r["wall_stress_mpa"], rel=0.03)
+        assert r.love_weber_zz_mpa == pytest.approx(r.wall_stress_mpa, rel=0.03)
 
 
 def test_porosity_falls_and_its_change_shrinks(staged):
     recs, _, _ = staged
-    phi = np.array([r["porosity"] for r in recs])
-    s = np.array([r["stress_mpa"] for r in recs])
+    phi = np.array([r.porosity for r in recs])
+    s = np.array([r.stress_mpa for r in recs])
     print("porosity by stage:", dict(zip(s.tolist(), np.round(phi, 5).tolist())))
     # sample porosity (between the walls): falls at every stage ...
     assert np.all(np.diff(phi) < 0)
@@ -74,8 +74,8 @@ def test_quartz_stiffness_keeps_overlaps_small(staged):
     recs, _, cfg = staged
     last = recs[-1]
     assert cfg.youngs_modulus == 7e10
-    assert last["mean_overlap_ratio"] < 0.01
-    assert last["kn_mean"] == pytest.approx(np.pi * 7e10 * 4.5e-6, rel=1e-6)
+    assert last.mean_overlap_ratio < 0.01
+    assert last.kn_mean == pytest.approx(np.pi * 7e10 * 4.5e-6, rel=1e-6)
 
 
 def test_stage_file_layout(staged):
@@ -101,13 +101,13 @@ def test_resume_after_interruption_matches(spheres_bed, tmp_path):
         pass
 
     def stop_after_one(rec):
-        if rec["stress_mpa"] == 1.0:
+        if rec.stress_mpa == 1.0:
             raise Stop
 
     with pytest.raises(Stop):
         compact(spheres_bed, cfg, part, progress=False, on_stage=stop_after_one)
     b = compact(spheres_bed, cfg, part, resume=True, progress=False)
-    assert len(b) == 3 and b[-1]["steps"] == a[-1]["steps"]
+    assert len(b) == 3 and b[-1].steps == a[-1].steps
     pa, pb = read_packing(full, stage=2), read_packing(part, stage=2)
     assert np.array_equal(pa.assembly.position, pb.assembly.position)
     assert np.array_equal(pa.state["vel"], pb.state["vel"])
@@ -129,12 +129,12 @@ def test_mixed_bed_grains_tilt_flatter_under_load(tmp_path):
     recs = compact(bed, CompactionConfig(stresses_mpa=(0.0, 1.0, 16.0)), tmp_path / "m.h5",
                    progress=False)
     r0, r16 = recs[0], recs[-1]
-    print("mean inclination 0 MPa:", r0["mean_inclination_deg"], "16 MPa:", r16["mean_inclination_deg"])
-    assert all(r["converged"] for r in recs[1:])
+    print("mean inclination 0 MPa:", r0.mean_inclination_deg, "16 MPa:", r16.mean_inclination_deg)
+    assert all(r.converged for r in recs[1:])
     for name in ("plate", "elongated"):
-        assert r16["mean_inclination_deg"][name] < r0["mean_inclination_deg"][name]
-    assert r0["mean_inclination_deg"]["plate"] < ISOTROPIC_MEAN_PLATE_INCLINATION_DEG
-    assert r0["mean_inclination_deg"]["elongated"] < ISOTROPIC_MEAN_INCLINATION_DEG
+        assert r16.mean_inclination_deg[name] < r0.mean_inclination_deg[name]
+    assert r0.mean_inclination_deg["plate"] < ISOTROPIC_MEAN_PLATE_INCLINATION_DEG
+    assert r0.mean_inclination_deg["elongated"] < ISOTROPIC_MEAN_INCLINATION_DEG
 
 
 def test_compact_cli(spheres_bed, tmp_path, capsys):
@@ -183,10 +183,10 @@ def test_stiffening_without_gravity_ramp(spheres_bed, tmp_path):
     cfg = CompactionConfig(stresses_mpa=(0.0, 1.0, 4.0), gravity_ramp=False)
     recs = compact(spheres_bed, cfg, tmp_path / "g.h5", progress=False)
     for r in recs[1:]:
-        assert r["converged"]
-        assert r["wall_stress_mpa"] == pytest.approx(r["stress_mpa"], rel=0.01)
-    assert recs[-1]["mean_overlap_ratio"] < 0.01
-    phi = [r["porosity"] for r in recs]
+        assert r.converged
+        assert r.wall_stress_mpa == pytest.approx(r.stress_mpa, rel=0.01)
+    assert recs[-1].mean_overlap_ratio < 0.01
+    phi = [r.porosity for r in recs]
     assert phi[2] < phi[1]
     other = CompactionConfig(stresses_mpa=(0.0, 1.0, 4.0, 8.0))
     with pytest.raises(ValueError, match="other compaction options"):
@@ -200,10 +200,10 @@ def test_lateral_servo_loads_isotropically(spheres_bed, tmp_path):
     recs = compact(spheres_bed, CompactionConfig(stresses_mpa=(0.0, 1.0), lateral="servo"), out,
                    progress=False)
     r = recs[-1]
-    assert r["converged"]
-    assert r["wall_stress_mpa"] == pytest.approx(1.0, rel=0.01)
-    assert len(r["lateral_wall_stress_mpa"]) == 4
-    for name, s in r["lateral_wall_stress_mpa"].items():
+    assert r.converged
+    assert r.wall_stress_mpa == pytest.approx(1.0, rel=0.01)
+    assert len(r.lateral_wall_stress_mpa) == 4
+    for name, s in r.lateral_wall_stress_mpa.items():
         assert s == pytest.approx(1.0, rel=0.02), name
 
 
@@ -215,7 +215,7 @@ def test_info_on_one_stage_of_a_stage_file(staged, capsys, tmp_path):
     text = capsys.readouterr().out
     assert f"{out}:002" in text
     info = json.loads(js.read_text())
-    assert info["coordination_number"] == pytest.approx(recs[2]["coordination_number"], rel=1e-9)
+    assert info["coordination_number"] == pytest.approx(recs[2].coordination_number, rel=1e-9)
     assert main(["info", str(out), "--stage", "005", "--json", str(js)]) == 0
     assert json.loads(js.read_text())["source"].endswith(":005")
     assert main(["info", str(out), "--stage", "99"]) == 2

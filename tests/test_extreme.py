@@ -25,7 +25,7 @@ def test_one_voxel_throats_exact_discrete_value():
     im[:, 10, 3] = True
     r = permeability(im, 1.0, axis="x", rtol=1e-12).axes["x"]
     assert r.k_m2 == pytest.approx(2 * (1 / 8) / n**2, rel=1e-9)
-    assert r.extra["thin_channel_fraction"] == pytest.approx(1.0)
+    assert r.thin_channel_fraction == pytest.approx(1.0)
     assert "one-voxel" in r.message
 
 
@@ -151,7 +151,7 @@ def test_gas_form_recovers_intrinsic_k(small_pack):
     # eq. 8 inverted: Q0 = k A (Pin^2 - Pout^2) / (2 mu L P0)
     L, A = 16e-6, (16e-6) ** 2
     q0 = gas.k_m2 * A * (p_in**2 - p_out**2) / (2 * 1.8e-5 * L * P_ATM)
-    assert gas.extra["flux_reference_m3s"] == pytest.approx(q0, rel=1e-12)
+    assert gas.flux_reference_m3s == pytest.approx(q0, rel=1e-12)
     with pytest.raises(ImageError, match="absolute"):
         permeability(small_pack, 1e-6, axis="z", fluid="gas", p_in=1.0, p_out=0.0)
 

@@ -97,7 +97,7 @@ def _cmd_pack(args):
 def _stage_table(records, out):
     names = []
     for r in records:
-        for k in r.get("mean_inclination_deg", {}):
+        for k in r.mean_inclination_deg:
             if k not in names:
                 names.append(k)
     head = (f"{'target MPa':>10} {'wall MPa':>9} {'LW zz MPa':>9} {'porosity':>8} {'d phi':>7} "
@@ -106,15 +106,15 @@ def _stage_table(records, out):
     print(head, file=out)
     prev = None
     for r in records:
-        dphi = "" if prev is None else f"{r['porosity'] - prev:+.4f}"
-        prev = r["porosity"]
-        inc = " ".join(f"{r['mean_inclination_deg'].get(n, float('nan')):13.2f}" for n in names)
+        dphi = "" if prev is None else f"{r.porosity - prev:+.4f}"
+        prev = r.porosity
+        inc = " ".join(f"{r.mean_inclination_deg.get(n, float('nan')):13.2f}" for n in names)
         if names:   # every non-spherical grain once (records from before it: blank)
-            agg = r.get("mean_inclination_non_spherical_deg")
+            agg = r.mean_inclination_non_spherical_deg
             inc += f" {agg:13.2f}" if agg is not None else f" {'':>13}"
-        print(f"{r['stress_mpa']:10.3g} {r['wall_stress_mpa']:9.4f} {r['love_weber_zz_mpa']:9.4f} "
-              f"{r['porosity']:8.4f} {dphi:>7} {r['coordination_number']:5.2f} {inc} "
-              f"{r['steps']:7d} {r['seconds']:6.1f}", file=out)
+        print(f"{r.stress_mpa:10.3g} {r.wall_stress_mpa:9.4f} {r.love_weber_zz_mpa:9.4f} "
+              f"{r.porosity:8.4f} {dphi:>7} {r.coordination_number:5.2f} {inc} "
+              f"{r.steps:7d} {r.seconds:6.1f}", file=out)
 
 
 def _cmd_compact(args):
@@ -129,18 +129,18 @@ def _cmd_compact(args):
     records = compact(pk, cfg, args.out, resume=args.resume, progress=not args.quiet)
     _stage_table(records, sys.stdout)
     if args.json:
-        write_json(args.json, records)
+        write_json(args.json, [r.to_dict() for r in records])
     if args.csv_dir:
         from ..dem.packing import write_csv
         d = Path(args.csv_dir)
         d.mkdir(parents=True, exist_ok=True)
         for i, r in enumerate(records):
             st = read_packing(args.out, stage=i)
-            write_csv(d / f"stage_{i:03d}_{r['stress_mpa']:g}MPa.csv", st.assembly)
+            write_csv(d / f"stage_{i:03d}_{r.stress_mpa:g}MPa.csv", st.assembly)
     if args.plot:
         from ..dem.plots import plot_stages
         plot_stages(records, args.plot)
-    bad = [r["stress_mpa"] for r in records if r.get("converged") is False]
+    bad = [r.stress_mpa for r in records if r.converged is False]
     if bad:
         say_error(f"stages {bad} MPa did not reach equilibrium within --max-steps "
                   f"{args.max_steps}; their state is saved in {args.out}")

@@ -60,7 +60,7 @@ def _print_table(res, im, out):
     vtxt = f"{vs[0]:.4g} m" if len(set(vs)) == 1 else "x".join(f"{v:.4g}" for v in vs) + " m"
     print(f"image {im.source}  shape {'x'.join(map(str, res.shape))}  voxel {vtxt}  "
           f"porosity {res.porosity:.4f}  bc {res.bc}  fluid {res.fluid}", file=out)
-    refine = any("k_extrapolated_m2" in r.extra for r in res.axes.values())
+    refine = any(r.refinement is not None for r in res.axes.values())
     head = (f"{'axis':4} {'perc':>4} {'phi_conn':>8} {'k (mD)':>12} {'k (m2)':>11} {'iters':>5} "
             f"{'residual':>8} {'dofs':>9} {'time s':>7}")
     if refine:
@@ -70,10 +70,10 @@ def _print_table(res, im, out):
         line = (f"{name:4} {'yes' if r.percolates else 'no':>4} {r.connected_porosity:8.4f} "
                 f"{r.k_mD:12.5g} {r.k_m2:11.4e} {r.iterations:5d} {r.relative_residual:8.1e} "
                 f"{r.dofs:9d} {r.seconds:7.2f}")
-        if refine and "k_extrapolated_m2" in r.extra:
-            e = r.extra
-            line += (f" {e['k_extrapolated_mD']:13.5g} {e['error_estimate']:7.2%} "
-                     f"{e['richardson_order']:5.2f}")
+        if r.refinement is not None:
+            e = r.refinement
+            line += (f" {e.k_extrapolated_mD:13.5g} {e.error_estimate:7.2%} "
+                     f"{e.richardson_order:5.2f}")
         print(line, file=out)
     for name, r in res.axes.items():
         if r.message:

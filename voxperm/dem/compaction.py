@@ -28,7 +28,7 @@ import json
 import os
 import shutil
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -38,7 +38,7 @@ from .measure import cell_spheres, interior_box, porosity_in_box, porosity_profi
 from .servo import add_top_wall, set_servo, wall_area
 from .simulation import Settings, Simulation
 
-__all__ = ["CompactionConfig", "compact", "prepare", "stiffen_under_load", "run_stage",
+__all__ = ["CompactionConfig", "StageRecord", "compact", "prepare", "stiffen_under_load", "run_stage",
            "stage_record", "parse_stresses"]
 
 
@@ -313,6 +313,100 @@ def _porosity(sim):
             porosity_profile(xyzr, lo, hi, bins=25))
 
 
+@dataclass
+class StageRecord:
+    """Measures of one compaction stage (stored as the stage's ``stats``, JSON).
+
+    Attributes
+    ----------
+    stress_mpa : float
+        Target stress.
+    wall_stress_mpa : float
+        Stress measured on the top wall.
+    love_weber_zz_mpa : float
+        Vertical average stress of the assembly (Love-Weber).
+    love_weber_mpa : list
+        The whole tensor (3 x 3, MPa).
+    lateral_wall_stress_mpa : dict
+        Stress on each side wall.
+    porosity, porosity_interior : float
+        Of the sample between the walls, and of its interior (4 radii in).
+    porosity_profile : dict
+        ``{"z_m": [...], "porosity": [...]}``.
+    wall_z_m : float
+        Height of the top wall.
+    unbalanced_ratio, coordination_number : float
+    mean_inclination_deg : dict
+        Per class: plate inclination of flat classes, long-axis inclination of the others.
+    mean_inclination_non_spherical_deg : float or None
+        The same measure over every non-spherical grain; None without such grains.
+    fabric : dict
+        :func:`voxperm.dem.fabric.fabric_summary`.
+    mean_overlap_ratio, max_overlap_ratio : float
+        Contact overlaps over the smaller pebble radius.
+    kn_mean : float
+        Mean normal stiffness (N/m).
+    steps, seconds, simulated_time_s, dt_s
+        Cost and time step of the stage.
+    converged : bool or None
+        Whether a loaded stage reached equilibrium within its step limit (None
+        for the 0 MPa stage).
+    """
+
+    stress_mpa: float
+    wall_stress_mpa: float = float("nan")
+    love_weber_zz_mpa: float = float("nan")
+    love_weber_mpa: list = field(default_factory=list)
+    lateral_wall_stress_mpa: dict = field(default_factory=dict)
+    porosity: float = float("nan")
+    porosity_interior: float = float("nan")
+    porosity_profile: dict = field(default_factory=dict)
+    wall_z_m: float = float("nan")
+    unbalanced_ratio: float = float("nan")
+    coordination_number: float = float("nan")
+    mean_inclination_deg: dict = field(default_factory=dict)
+    mean_inclination_non_spherical_deg: float | None = None
+    fabric: dict = field(default_factory=dict)
+    mean_overlap_ratio: float = float("nan")
+    max_overlap_ratio: float = float("nan")
+    kn_mean: float = float("nan")
+    steps: int = 0
+    seconds: float = 0.0
+    simulated_time_s: float = 0.0
+    dt_s: float = 0.0
+    converged: bool | None = None
+
+    def to_dict(self) -> dict:
+        """The record as plain values (JSON).
+
+        Returns
+        -------
+        dict
+            ``converged`` is left out of the 0 MPa stage.
+        """
+        d = asdict(self)
+        if d["converged"] is None:
+            d.pop("converged")
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StageRecord":
+        """A record from its JSON form; keys of records written before a field
+        existed get the field's default, unknown keys are ignored.
+
+        Parameters
+        ----------
+        d : dict
+
+        Returns
+        -------
+        StageRecord
+        """
+        from dataclasses import fields as _fields
+        names = {f.name for f in _fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+
 def stage_record(sim, target_mpa, steps, seconds):
     """Measures of the current state as a stage record.
 
@@ -329,11 +423,7 @@ def stage_record(sim, target_mpa, steps, seconds):
 
     Returns
     -------
-    dict
-        Plain numbers: wall and Love-Weber stresses, porosity of the sample
-        and of its interior, porosity profile, coordination number, mean
-        inclinations and fabric, mean and largest overlap ratios, stiffness,
-        steps, seconds, simulated time and time step.
+    StageRecord
     """
     w = _top(sim)
     lw = love_weber_stress(sim)
@@ -341,7 +431,7 @@ def stage_record(sim, target_mpa, steps, seconds):
     fab = fabric_summary(sim)
     pc = sim.pair_contacts()
     ovr = pc["overlap"] / np.minimum(sim.prad[pc["i"]], sim.prad[pc["j"]]) if len(pc["i"]) else np.zeros(1)
-    return dict(
+    return StageRecord(
         stress_mpa=float(target_mpa), wall_stress_mpa=float(sim.walls.measured[w, 0] / 1e6),
         love_weber_zz_mpa=float(lw[2, 2] / 1e6),
         love_weber_mpa=(lw / 1e6).tolist(),
@@ -424,10 +514,10 @@ def _write_stage(path, pk, cfg, sim, rec, index, source):
                 del st[name]
             g = st.create_group(name)
             write_packing_group(g, sim.assembly, sim.lo, sim.hi, sim.periodic, sim.walls,
-                                pk.config, rec, [], sim.state(), pk.attrs.get("seed"))
+                                pk.config, rec.to_dict(), [], sim.state(), pk.attrs.get("seed"))
             for k in ("stress_mpa", "wall_stress_mpa", "porosity", "coordination_number", "steps",
                       "seconds", "wall_z_m"):
-                g.attrs[k] = rec[k]
+                g.attrs[k] = getattr(rec, k)
 
 
 def _finished_stages(path, cfg):
@@ -447,7 +537,8 @@ def _finished_stages(path, cfg):
                              "or another output file")
         if "stages" not in f:
             return []
-        return [json.loads(f["stages"][n].attrs["stats"]) for n in sorted(f["stages"])]
+        return [StageRecord.from_dict(json.loads(f["stages"][n].attrs["stats"]))
+                for n in sorted(f["stages"])]
 
 
 def compact(packing, cfg: CompactionConfig, out, resume=False, progress=True, on_stage=None):
@@ -474,15 +565,14 @@ def compact(packing, cfg: CompactionConfig, out, resume=False, progress=True, on
 
     Returns
     -------
-    list of dict
-        One record per stage (see :func:`stage_record`); loaded stages carry
-        ``converged``.
+    list of StageRecord
+        One record per stage; loaded stages carry ``converged``.
 
     Examples
     --------
     >>> from voxperm.dem.compaction import CompactionConfig, compact      # doctest: +SKIP
     >>> records = compact("bed.h5", CompactionConfig(stresses_mpa=(0, 1, 4)), "stages.h5")  # doctest: +SKIP
-    >>> [round(r["porosity"], 3) for r in records]                       # doctest: +SKIP
+    >>> [round(r.porosity, 3) for r in records]                          # doctest: +SKIP
     """
     from .packing import Packing, read_packing, read_packing_group
 
@@ -530,13 +620,13 @@ def compact(packing, cfg: CompactionConfig, out, resume=False, progress=True, on
             steps, ok = run_stage(sim, s, cfg)
             steps += extra
             rec = stage_record(sim, s, steps, time.perf_counter() - t0)
-            rec["converged"] = ok
+            rec.converged = ok
             records.append(rec)
             _write_stage(out, pk, cfg, sim, rec, i, source)
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix_str(f"{s:g} MPa: wall {rec['wall_stress_mpa']:.3f} MPa, "
-                                    f"porosity {rec['porosity']:.4f}")
+                bar.set_postfix_str(f"{s:g} MPa: wall {rec.wall_stress_mpa:.3f} MPa, "
+                                    f"porosity {rec.porosity:.4f}")
             if on_stage is not None:
                 on_stage(rec)
     finally:

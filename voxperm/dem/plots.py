@@ -12,7 +12,7 @@ def plot_stages(records, path):
 
     Parameters
     ----------
-    records : list of dict
+    records : list of StageRecord
         Stage records of :func:`voxperm.dem.compaction.compact`.
     path : str or Path
         The PNG to write.
@@ -33,16 +33,16 @@ def plot_stages(records, path):
         import matplotlib.pyplot as plt
     except ImportError:
         raise MissingDependencyError("plotting needs matplotlib: pip install -e '.[viz]'") from None
-    s = [r["stress_mpa"] for r in records]
+    s = [r.stress_mpa for r in records]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
-    names = sorted({k for r in records for k in r.get("mean_inclination_deg", {})})
+    names = sorted({k for r in records for k in r.mean_inclination_deg})
     for n in names:
-        a1.plot(s, [r["mean_inclination_deg"].get(n, float("nan")) for r in records], "o-", label=n)
+        a1.plot(s, [r.mean_inclination_deg.get(n, float("nan")) for r in records], "o-", label=n)
     a1.axhline(32.7, color="0.6", ls="--", lw=1, label="isotropic")
     a1.set_xlabel("stress (MPa)")
     a1.set_ylabel("mean inclination (deg)")
     a1.legend(fontsize=8)
-    a2.plot(s, [r["porosity"] for r in records], "s-k")
+    a2.plot(s, [r.porosity for r in records], "s-k")
     a2.set_xlabel("stress (MPa)")
     a2.set_ylabel("porosity")
     fig.tight_layout()

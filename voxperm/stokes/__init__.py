@@ -9,10 +9,10 @@
 """
 from .axes import solve_axes
 from .mac import MacSystem, assemble
-from .permeability import AxisResult, PermeabilityResult, permeability
+from .permeability import AxisResult, PermeabilityResult, Refinement, permeability
 from .refine import RichardsonEstimate, refine_study, resolution_study, richardson, upsample
 from .solver import ConvergenceError, SolveInfo, solve_system
 
-__all__ = ["MacSystem", "assemble", "AxisResult", "PermeabilityResult", "permeability",
+__all__ = ["MacSystem", "assemble", "AxisResult", "PermeabilityResult", "Refinement", "permeability",
            "RichardsonEstimate", "refine_study", "resolution_study", "richardson", "upsample",
            "ConvergenceError", "SolveInfo", "solve_system", "solve_axes"]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import fields, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +20,7 @@ from ..units import peak_memory_mb
 from .permeability import AxisResult, PermeabilityResult, permeability
 from .refine import refine_study
 
-__all__ = ["solve_axes", "fingerprint", "axis_from_dict", "permeability_tensor"]
+__all__ = ["solve_axes", "fingerprint", "permeability_tensor"]
 
 _FINGERPRINT_KEYS = ("bc", "fluid", "p_in", "p_out", "viscosity", "density", "rtol", "schur", "wall")
 
@@ -60,26 +60,6 @@ def fingerprint(pore, voxel_size, settings: dict, refine: int = 0) -> str:
     return h.hexdigest()[:16]
 
 
-def axis_from_dict(name: str, d: dict) -> AxisResult:
-    """Rebuild an :class:`AxisResult` from its JSON form.
-
-    Parameters
-    ----------
-    name : str
-        Axis name.
-    d : dict
-        One entry of the ``axes`` of :meth:`PermeabilityResult.to_dict`.
-
-    Returns
-    -------
-    AxisResult
-        Keys that are no field of :class:`AxisResult` go to ``extra``.
-    """
-    known = {f.name for f in fields(AxisResult)} - {"axis", "extra"}
-    return AxisResult(axis=name, **{k: v for k, v in d.items() if k in known},
-                      extra={k: v for k, v in d.items() if k not in known})
-
-
 def permeability_tensor(res: PermeabilityResult, axes) -> list | None:
     """The full tensor (m²; rows = flux, columns = forcing) of a periodic run.
 
@@ -87,7 +67,7 @@ def permeability_tensor(res: PermeabilityResult, axes) -> list | None:
     ----------
     res : PermeabilityResult
         A result holding each forcing direction's flux column
-        (``extra["tensor_column_m2"]``, written by periodic solves).
+        (:attr:`AxisResult.tensor_column_m2`, set by periodic solves).
     axes : sequence of str
         The axes solved, in order.
 
@@ -98,7 +78,7 @@ def permeability_tensor(res: PermeabilityResult, axes) -> list | None:
     """
     if res.bc != "periodic" or list(axes) != ["x", "y", "z"]:
         return None
-    cols = [res.axes[a].extra.get("tensor_column_m2") for a in axes]
+    cols = [res.axes[a].tensor_column_m2 for a in axes]
     if any(c is None for c in cols):
         return None
     return np.array(cols).T.tolist()
@@ -108,10 +88,7 @@ def _refined(pore, voxel_size, axis, levels, kw):
     """The image as given, with the resolution study's extrapolation attached."""
     results, _ = refine_study(pore, voxel_size, axis=axis, levels=levels, **kw)
     r = results[0]
-    fine = results[-1].axes[axis].extra
-    r.axes[axis].extra.update({k: v for k, v in fine.items()
-                               if k.startswith(("k_extrapolated", "error_estimate", "richardson",
-                                                "levels_"))})
+    r.axes[axis].refinement = results[-1].axes[axis].refinement
     r.peak_memory_mb = max(x.peak_memory_mb for x in results)
     return r
 
@@ -124,7 +101,7 @@ def _checkpointed(path, fp, axes) -> dict:
         return {}
     if old.get("fingerprint") != fp:
         return {}
-    return {a: axis_from_dict(a, d) for a, d in old.get("axes", {}).items() if a in axes}
+    return {a: AxisResult.from_dict(a, d) for a, d in old.get("axes", {}).items() if a in axes}
 
 
 def _as_dict(res, axes, source, fp) -> dict:

@@ -30,15 +30,81 @@ from .mac import _shift, assemble
 from .precond import precision_for
 from .solver import build_preconditioner, krylov_workspace, solve_system
 
-__all__ = ["AxisResult", "PermeabilityResult", "permeability", "P_ATM"]
+__all__ = ["Refinement", "AxisResult", "PermeabilityResult", "permeability", "P_ATM"]
 
 P_ATM = 101325.0
 """Reference pressure P0 of the gas form (Pa)."""
 
 
 @dataclass
+class Refinement:
+    """A resolution study attached to an axis (``refine`` in :func:`voxperm.stokes.axes.solve_axes`).
+
+    Attributes
+    ----------
+    k_extrapolated_m2, k_extrapolated_mD : float
+        Richardson-extrapolated permeability.
+    error_estimate : float
+        Estimated relative error of the finest level.
+    richardson_order : float
+        Order used.
+    richardson_order_observed : bool
+        Whether it was observed (three or more levels) rather than assumed.
+    levels_k_m2, levels_seconds, levels_dofs : list
+        k, time and unknowns of each level, coarse to fine.
+    """
+
+    k_extrapolated_m2: float
+    k_extrapolated_mD: float
+    error_estimate: float
+    richardson_order: float
+    richardson_order_observed: bool
+    levels_k_m2: list
+    levels_seconds: list
+    levels_dofs: list
+
+
+OPTIONAL_AXIS_FIELDS = ("tensor_column_m2", "flux_reference_m3s", "flux_outlet_at_p_out_m3s")
+"""Fields of :class:`AxisResult` that only some solves have (left out of the JSON when None)."""
+
+
+@dataclass
 class AxisResult:
-    """Permeability along one axis, with what it cost and how accurate it is."""
+    """Permeability along one axis, with what it cost and how accurate it is.
+
+    Attributes
+    ----------
+    axis : str
+    k_m2, k_mD : float
+        Permeability (Darcy, from the outlet flux).
+    percolates : bool
+        Whether fluid connects the inlet and outlet (periodic: wraps around).
+    connected_porosity : float
+        Porosity of the flowing pore space.
+    iterations, relative_residual, converged
+        Of the linear solve (true relative residual).
+    seconds, setup_seconds : float
+        Total and preconditioner set-up time.
+    dofs : int
+        Unknowns.
+    k_mean_velocity_m2 : float
+        k from the volume-mean velocity (agrees with ``k_m2`` to the residual).
+    flux_in_m3s, flux_out_m3s, mass_balance_error : float
+        Fluxes through the inlet and outlet and the spread of the plane fluxes.
+    reynolds : float
+        ``rho q sqrt(k) / mu`` of the solved flow.
+    message : str
+        A warning (thin channels, no percolation), or empty.
+    thin_channel_fraction : float
+        Share of the flux in one-voxel-wide channels.
+    tensor_column_m2 : list of 3 float, optional
+        Periodic solves: mean flux of each component per unit forcing (a column
+        of the permeability tensor).
+    flux_reference_m3s, flux_outlet_at_p_out_m3s : float, optional
+        Gas form: volumetric flow at the reference pressure and at the outlet.
+    refinement : Refinement, optional
+        The resolution study, when one was run.
+    """
 
     axis: str
     k_m2: float
@@ -57,7 +123,50 @@ class AxisResult:
     mass_balance_error: float = 0.0
     reynolds: float = 0.0
     message: str = ""
-    extra: dict = field(default_factory=dict)
+    thin_channel_fraction: float = 0.0
+    tensor_column_m2: list | None = None
+    flux_reference_m3s: float | None = None
+    flux_outlet_at_p_out_m3s: float | None = None
+    refinement: Refinement | None = None
+
+    def to_dict(self) -> dict:
+        """The axis in the JSON schema: every field but ``axis``, the refinement's
+        fields at the top level, optional fields only when set.
+
+        Returns
+        -------
+        dict
+        """
+        a = asdict(self)
+        a.pop("axis")
+        ref = a.pop("refinement")
+        for k in OPTIONAL_AXIS_FIELDS:
+            if a[k] is None:
+                a.pop(k)
+        if ref is not None:
+            a.update(ref)
+        return a
+
+    @classmethod
+    def from_dict(cls, name: str, d: dict) -> "AxisResult":
+        """Rebuild an axis from its JSON form (:meth:`to_dict`).
+
+        Parameters
+        ----------
+        name : str
+            The axis.
+        d : dict
+
+        Returns
+        -------
+        AxisResult
+            Keys that belong to neither it nor :class:`Refinement` are ignored.
+        """
+        from dataclasses import fields
+        own = {f.name for f in fields(cls)} - {"axis", "refinement"}
+        refk = [f.name for f in fields(Refinement)]
+        ref = Refinement(**{k: d[k] for k in refk}) if all(k in d for k in refk) else None
+        return cls(axis=name, refinement=ref, **{k: v for k, v in d.items() if k in own})
 
 
 @dataclass
@@ -84,7 +193,7 @@ class PermeabilityResult:
         -------
         dict
             Image and fluid settings, ``tensor_m2``, ``peak_memory_mb`` and, per
-            axis, every field of :class:`AxisResult` with its ``extra`` merged in.
+            axis, :meth:`AxisResult.to_dict`.
         """
         d = {
             "shape": list(self.shape),
@@ -100,10 +209,7 @@ class PermeabilityResult:
             "peak_memory_mb": self.peak_memory_mb,
         }
         for name, r in self.axes.items():
-            a = asdict(r)
-            a.pop("axis")
-            a.update(a.pop("extra"))
-            d["axes"][name] = a
+            d["axes"][name] = r.to_dict()
         return d
 
 
@@ -422,9 +528,7 @@ class _Flow:
         scale = A_phys * drive / (mu * L_phys)
         q_darcy = k * drive / (mu * L_phys)
         thin = thin_channel_fraction(system, us[a], a)
-        extra = {"thin_channel_fraction": thin}
-        if self.bc == "periodic":
-            extra["tensor_column_m2"] = m["column"]  # mean flux of each component, per forcing
+        gas = {}
         message = ""
         if thin > 0.25:
             message = (f"{thin:.0%} of the flow along {name} passes through one-voxel-wide "
@@ -432,7 +536,7 @@ class _Flow:
                        "finer voxel size, or check the error with `refine` 2")
         if self.fluid == "gas":
             q0 = k * scale
-            extra.update({"flux_reference_m3s": q0, "flux_outlet_at_p_out_m3s": q0 * P_ATM / self.p_out})
+            gas = dict(flux_reference_m3s=q0, flux_outlet_at_p_out_m3s=q0 * P_ATM / self.p_out)
         q_in, q_out = m["q_in"], m["q_out"]
         return AxisResult(
             axis=name, k_m2=k, k_mD=k / MILLIDARCY_M2, percolates=True, connected_porosity=cporo,
@@ -442,7 +546,8 @@ class _Flow:
             k_mean_velocity_m2=m["k_mv"] * h_ref**2,
             flux_in_m3s=(q_in / q_out) * k * scale if q_out else 0.0,
             flux_out_m3s=k * scale, mass_balance_error=float(m["spread"]),
-            reynolds=self.rho * q_darcy * np.sqrt(k) / mu, message=message, extra=extra)
+            reynolds=self.rho * q_darcy * np.sqrt(k) / mu, message=message,
+            thin_channel_fraction=thin, tensor_column_m2=m["column"], **gas)
 
     def fields(self, system, us, p, L_ref):
         """Cell-centred velocity (m/s) and pressure (Pa) of one solved axis."""

@@ -147,7 +147,7 @@ def resolution_study(images, axis="z", order: float | None = 1.0, ratio: float =
     estimates : dict
         Axis name -> :class:`RichardsonEstimate`.
     """
-    from .permeability import permeability
+    from .permeability import Refinement, permeability
 
     results = [permeability(pore, vs, axis=axis, **kwargs) for pore, vs in images]
     estimates = {}
@@ -160,16 +160,12 @@ def resolution_study(images, axis="z", order: float | None = 1.0, ratio: float =
         else:
             est = richardson(ks, ratio=ratio, order=order)
         estimates[name] = est
-        r.extra.update({
-            "k_extrapolated_m2": est.k_extrapolated,
-            "k_extrapolated_mD": est.k_extrapolated / MILLIDARCY_M2,
-            "error_estimate": est.error_estimate,
-            "richardson_order": est.order,
-            "richardson_order_observed": est.order_observed,
-            "levels_k_m2": ks,
-            "levels_seconds": [res.axes[name].seconds for res in results],
-            "levels_dofs": [res.axes[name].dofs for res in results],
-        })
+        r.refinement = Refinement(
+            k_extrapolated_m2=est.k_extrapolated, k_extrapolated_mD=est.k_extrapolated / MILLIDARCY_M2,
+            error_estimate=est.error_estimate, richardson_order=est.order,
+            richardson_order_observed=est.order_observed, levels_k_m2=ks,
+            levels_seconds=[res.axes[name].seconds for res in results],
+            levels_dofs=[res.axes[name].dofs for res in results])
     return results, estimates
 
 

@@ -63,7 +63,7 @@ def _non_spherical_mean(rec):
     histograms in ``fabric``: the means weighted by the number of non-spherical
     grains of each class (the histogram's sum) are the same number.
     """
-    if "mean_inclination_non_spherical_deg" in rec:
+    if rec.get("mean_inclination_non_spherical_deg") is not None:
         return rec["mean_inclination_non_spherical_deg"]
     classes = rec.get("fabric", {}).get("classes", {})
     pairs = [(sum(c["long_axis_histogram"]), rec["mean_inclination_deg"][n])
@@ -81,8 +81,8 @@ def analyse(cfg, out, records) -> dict:
     cfg : StudyConfig
     out : Path
         The study folder (its images/ and solves/ are read).
-    records : list of dict
-        The compaction's stage records.
+    records : list of StageRecord
+        The compaction's stage records (dicts of older files are accepted).
 
     Returns
     -------
@@ -94,6 +94,7 @@ def analyse(cfg, out, records) -> dict:
     out = Path(out)
     stages = []
     for i, rec in enumerate(records):
+        rec = rec.to_dict() if hasattr(rec, "to_dict") else rec
         img = _read(out / "images" / f"stage_{i:03d}.json") or {}
         k = {}
         sec = {}

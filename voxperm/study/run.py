@@ -385,7 +385,7 @@ def _compaction_step(out, cfg, pack_path, progress):
                             gravity_ramp=cfg.gravity_ramp)
     records = compact(str(pack_path), ccfg, str(stages_path), resume=stages_path.exists(),
                       progress=progress)
-    write_json(out / "stages.json", records)
+    write_json(out / "stages.json", [r.to_dict() for r in records])
     return stages_path, records
 
 
