@@ -93,10 +93,10 @@ def main():
         res = pluviate(cfg, progress=False)
         el = time.perf_counter() - t
         st = res.stats
-        rows.append(row("pluviation 5k (paper case)", res.simulation, st["steps"], el,
-                        st["particle_steps_per_second"],
-                        f"settled={res.settled} porosity={st['porosity']:.3f} "
-                        f"Z={st['coordination_number']:.2f} t_sim={st['simulated_time_s']:.2f}s"))
+        rows.append(row("pluviation 5k (paper case)", res.simulation, st.steps, el,
+                        st.particle_steps_per_second,
+                        f"settled={res.settled} porosity={st.porosity:.3f} "
+                        f"Z={st.coordination_number:.2f} t_sim={st.simulated_time_s:.2f}s"))
         print(rows[-1], flush=True)
 
     if "beds" in cases:
@@ -105,7 +105,7 @@ def main():
         t = time.perf_counter()
         bed = pluviate(bed_cfg, progress=False)
         print(f"(periodic 5k bed settled={bed.settled} in {time.perf_counter() - t:.0f} s, "
-              f"porosity {bed.stats['porosity']:.3f})", flush=True)
+              f"porosity {bed.stats.porosity:.3f})", flush=True)
         sim = bed.simulation
         el, rate = time_steps(sim, args.steps)
         rows.append(row("bed 5k spheres", sim, args.steps, el, rate))
@@ -128,7 +128,7 @@ def main():
         t = time.perf_counter()
         cl = pluviate(ccfg, progress=False)
         print(f"(periodic 5k clump bed settled={cl.settled} in {time.perf_counter() - t:.0f} s, "
-              f"unbalanced {cl.stats['unbalanced_ratio']:.3g})", flush=True)
+              f"unbalanced {cl.stats.unbalanced_ratio:.3g})", flush=True)
         el, rate = time_steps(cl.simulation, args.steps)
         rows.append(row("bed 5k 4-pebble clumps", cl.simulation, args.steps, el, rate,
                         f"{rate * 4 / 1e6:.1f} M pebble-steps/s; settled={cl.settled}"))

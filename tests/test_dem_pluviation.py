@@ -35,23 +35,23 @@ def test_frictional_spheres_porosity(frictional_bed):
     # (random loose packing of frictional spheres is ~0.40-0.44).
     res = frictional_bed
     st = res.stats
-    print(f"frictional bed: porosity {st['porosity']:.4f}, Z {st['coordination_number']:.2f}")
+    print(f"frictional bed: porosity {st.porosity:.4f}, Z {st.coordination_number:.2f}")
     assert res.settled
-    assert 0.38 <= st["porosity"] <= 0.44
-    assert st["lost_particles"] == 0
-    assert st["max_overlap_ratio"] < 0.01      # stiffness keeps overlaps below 1 % of r
-    assert st["coordination_number"] > 3.5
+    assert 0.38 <= st.porosity <= 0.44
+    assert st.lost_particles == 0
+    assert st.max_overlap_ratio < 0.01      # stiffness keeps overlaps below 1 % of r
+    assert st.coordination_number > 3.5
     # density scaling keeps settling viscous: grain Stokes number well below the
     # ~10 above which grains rebound in liquid (Joseph et al. 2001)
-    assert st["stokes_number"] < 1.0
+    assert st.stokes_number < 1.0
 
 
 def test_frictionless_spheres_porosity():
     # Frictionless spheres settle close to random close packing: 0.36-0.39.
     res = pluviate(_small(material=Material(kn=0.03, friction=0.0)), progress=False)
-    print(f"frictionless bed: porosity {res.stats['porosity']:.4f}, Z {res.stats['coordination_number']:.2f}")
+    print(f"frictionless bed: porosity {res.stats.porosity:.4f}, Z {res.stats.coordination_number:.2f}")
     assert res.settled
-    assert 0.36 <= res.stats["porosity"] <= 0.39
+    assert 0.36 <= res.stats.porosity <= 0.39
 
 
 def test_log_and_stats(frictional_bed):
@@ -61,7 +61,7 @@ def test_log_and_stats(frictional_bed):
     assert res.log[-1]["unbalanced_ratio"] < 0.01 and res.log[-1]["kinetic_ratio"] < 1e-4
     for k in ("n_particles", "steps", "seconds", "particle_steps_per_second", "porosity",
               "coordination_number"):
-        assert k in res.stats
+        assert getattr(res.stats, k) is not None
 
 
 def _inclination_deg(asm):
@@ -90,7 +90,7 @@ def test_mixed_shapes_lie_flat():
     before = _inclination_deg(asm0)[ns].mean()
     after = _inclination_deg(asm)[ns].mean()
     print(f"mixed bed: mean long-axis inclination {before:.1f} deg released, {after:.1f} deg settled")
-    assert res.stats["lost_particles"] == 0
+    assert res.stats.lost_particles == 0
     assert abs(before - 32.7) < 4.0       # sanity: release is isotropic
     assert after < 32.7 - 5.0
 
@@ -106,11 +106,11 @@ def test_extreme_size_and_aspect_ratio():
     cfg = PackConfig(n_particles=200, classes=classes, box_size=(45e-6, 45e-6), release_height=5e-6,
                      check_interval=1000, max_time=3.0)
     res = pluviate(cfg, progress=False)
-    assert res.stats["lost_particles"] == 0
+    assert res.stats.lost_particles == 0
     xyzr = res.assembly.spheres_xyzr()
     assert np.all(xyzr[:, 0] - xyzr[:, 3] > -0.1 * xyzr[:, 3])
     assert np.all(xyzr[:, 2] - xyzr[:, 3] > -0.1 * xyzr[:, 3])
-    assert res.stats["max_overlap_ratio"] < 0.1
+    assert res.stats.max_overlap_ratio < 0.1
 
 
 def test_stiff_contacts_no_blowup():

@@ -94,10 +94,10 @@ def test_dask_gives_the_serial_table(quick_h, tmp_path):
     cfg = load_study(HOMOGENEOUS, quick=True)
     s = run_study(cfg, out, resume=True, workers=2, progress=False, log=lambda *a: None)
     ref = json.loads((quick_h / "summary.json").read_text())
-    assert len(s["stages"]) == len(ref["stages"]) == 3
-    for mine, theirs in zip(s["stages"], ref["stages"]):
+    assert len(s.stages) == len(ref["stages"]) == 3
+    for mine, theirs in zip(s.stages, ref["stages"]):
         for a in "xyz":
-            assert mine["k_mD"][a] == pytest.approx(theirs["k_mD"][a], rel=1e-10)
+            assert mine.k_mD[a] == pytest.approx(theirs["k_mD"][a], rel=1e-10)
 
 
 def _die_once(marker, value):
@@ -186,8 +186,8 @@ def test_quick_shenhu_from_the_stored_bed(tmp_path):
 
     cfg = replace(load_study(SHENHU, quick=True), packing=str(SHENHU_BED))
     summary = run_study(cfg, tmp_path / "quick_s", workers=0, progress=False)
-    _check_shenhu_quick(summary)
-    assert summary["failed_tasks"] == {}
+    _check_shenhu_quick(summary.to_dict())
+    assert summary.failed_tasks == {}
     # the report says that the shape statistics are chosen, and lists them
     report = (tmp_path / "quick_s" / "report.md").read_text()
     assert "Note: The paper does not list its grain-shape statistics" in report
@@ -261,6 +261,6 @@ def test_tasks_go_to_an_existing_scheduler(quick_h, tmp_path):
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as c:
         s = run_study(cfg, out, resume=True, scheduler=c.scheduler_address, progress=False,
                       log=lambda *a: None)
-        assert s["failed_tasks"] == {}
+        assert s.failed_tasks == {}
     ref = json.loads((quick_h / "summary.json").read_text())
-    assert s["stages"][2]["k_mD"]["z"] == pytest.approx(ref["stages"][2]["k_mD"]["z"], rel=1e-10)
+    assert s.stages[2].k_mD["z"] == pytest.approx(ref["stages"][2]["k_mD"]["z"], rel=1e-10)

@@ -21,28 +21,28 @@ Examples
 """
 from ._version import __version__
 from .dem import Assembly, Material
-from .dem.compaction import CompactionConfig, compact
+from .dem.compaction import CompactionConfig, StageRecord, compact
 from .dem.config import ConfigError, PackConfig, load_config
 from .dem.packing import Packing, read_packing, write_packing
-from .dem.pluviation import PluviationResult, pluviate
+from .dem.pluviation import PackStats, PluviationResult, pluviate
 from .dem.pluviation import pluviate as pack
 from .io import ImageError, VoxelImage, read_image, write_image
 from .io.packing import PackingError
 from .pipeline import PackingStudy, solve_packing
 from .pnm import PNMResult, pnm_permeability
 from .raster import Grains, GrainsError, Raster, rasterize, read_grains
-from .stokes import AxisResult, ConvergenceError, PermeabilityResult, permeability
-from .study import StudyConfig, load_study, run_study
+from .stokes import AxisResult, ConvergenceError, PermeabilityResult, Refinement, permeability
+from .study import StageSummary, StudyConfig, StudySummary, load_study, run_study
 from .units import MILLIDARCY_M2
 
 __all__ = ["__version__", "MILLIDARCY_M2",
            "read_image", "write_image", "VoxelImage",
-           "permeability", "PermeabilityResult", "AxisResult",
-           "PackConfig", "load_config", "pack", "pluviate", "PluviationResult", "Assembly", "Material",
+           "permeability", "PermeabilityResult", "AxisResult", "Refinement",
+           "PackConfig", "load_config", "pack", "pluviate", "PluviationResult", "PackStats", "Assembly", "Material",
            "Packing", "read_packing", "write_packing",
-           "CompactionConfig", "compact",
+           "CompactionConfig", "compact", "StageRecord",
            "Grains", "read_grains", "rasterize", "Raster",
            "solve_packing", "PackingStudy",
            "pnm_permeability", "PNMResult",
-           "StudyConfig", "load_study", "run_study",
+           "StudyConfig", "load_study", "run_study", "StudySummary", "StageSummary",
            "ImageError", "PackingError", "ConfigError", "GrainsError", "ConvergenceError"]

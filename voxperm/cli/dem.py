@@ -75,19 +75,19 @@ def _cmd_pack(args):
     if args.csv:
         write_csv(args.csv, res.assembly)
     if args.json:
-        write_json(args.json, res.stats)
+        write_json(args.json, res.stats.to_dict())
     st = res.stats
-    phi = st.get("porosity")
-    print(f"{st['n_particles']} grains, {st['steps']} steps in {st['seconds']:.1f} s "
-          f"({st['particle_steps_per_second'] / 1e6:.2f} M particle-steps/s); porosity "
-          f"{'n/a' if phi is None else f'{phi:.4f}'}, coordination {st['coordination_number']:.2f}; "
+    phi = st.porosity
+    print(f"{st.n_particles} grains, {st.steps} steps in {st.seconds:.1f} s "
+          f"({st.particle_steps_per_second / 1e6:.2f} M particle-steps/s); porosity "
+          f"{'n/a' if phi is None else f'{phi:.4f}'}, coordination {st.coordination_number:.2f}; "
           f"wrote {out}")
     if not res.settled:
         say_error(f"not settled within stop.max_time = {cfg.max_time:g} s simulated "
-                  f"(unbalanced ratio {st['unbalanced_ratio']:.3g}); the state is in {out} and the "
+                  f"(unbalanced ratio {st.unbalanced_ratio:.3g}); the state is in {out} and the "
                   f"checkpoint {ckpt}: rerun with a larger --max-time and --resume")
         from ..dem.packing import write_checkpoint
-        write_checkpoint(ckpt, cfg, sim, res.log, st["seconds"])
+        write_checkpoint(ckpt, cfg, sim, res.log, st.seconds)
         return 4
     if ckpt.exists():
         ckpt.unlink()

@@ -116,16 +116,16 @@ def _cmd_info_packing(args):
     pk = read_packing(args.image, stage=args.stage)
     st = packing_stats(pk)
     print(f"packing    {pk.source}")
-    print(f"bodies     {st['n_particles']} ({st['n_pebbles']} spheres/pebbles)")
-    for name, c in st["class_counts"].items():
+    print(f"bodies     {st.n_particles} ({st.n_pebbles} spheres/pebbles)")
+    for name, c in st.class_counts.items():
         print(f"class      {name}: {c}")
     print(f"box        {' x '.join(f'{h - l:.4g}' for l, h in zip(pk.lo, pk.hi))} m, periodic "
           f"{''.join(a for a, p in zip('xyz', pk.periodic) if p) or 'none'}")
-    phi = st.get("porosity")
-    print(f"porosity   {'n/a (' + st.get('porosity_note', '') + ')' if phi is None else f'{phi:.5f}'}"
-          + ("" if phi is None else f" (bed interior, {st['porosity_margin_m']:.3g} m from walls and surface)"))
-    print(f"coordination {st['coordination_number']:.3f} ({st['coordination_number_no_rattlers']:.3f} without rattlers)")
-    out = dict(source=pk.source, **st, seed=pk.attrs.get("seed"))
+    phi = st.porosity
+    print(f"porosity   {'n/a (' + (st.porosity_note or '') + ')' if phi is None else f'{phi:.5f}'}"
+          + ("" if phi is None else f" (bed interior, {st.porosity_margin_m:.3g} m from walls and surface)"))
+    print(f"coordination {st.coordination_number:.3f} ({st.coordination_number_no_rattlers:.3f} without rattlers)")
+    out = dict(source=pk.source, **st.to_dict(), seed=pk.attrs.get("seed"))
     if args.json:
         write_json(args.json, out)
     return 0

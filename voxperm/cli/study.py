@@ -35,7 +35,7 @@ def _cmd_study(args):
     summary = run_study(cfg, args.out, resume=args.resume, scheduler=args.scheduler,
                         workers=args.workers, progress=not args.quiet)
     print((Path(args.out) / "report.md").read_text())
-    failed = summary.get("failed_tasks") or {}
+    failed = summary.failed_tasks
     if failed:
         say_error(f"{len(failed)} tasks failed (see {Path(args.out) / 'failures.json'}); "
                   "rerun with --resume")

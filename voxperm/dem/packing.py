@@ -78,6 +78,8 @@ class Packing:
 
 
 def _arrays(assembly, lo, hi, periodic, walls, config, stats, log, state) -> PackingArrays:
+    if hasattr(stats, "to_dict"):          # PackStats, StageRecord
+        stats = stats.to_dict()
     bodies = {name: np.asarray(getattr(assembly, name)) for name in BODY_FIELDS}
     bodies["pebble_start"] = np.asarray(assembly.pebble_start, np.int64)
     w = None if walls is None else {name: getattr(walls, name) for name in WALL_FIELDS}
@@ -103,8 +105,10 @@ def write_packing_group(g, assembly, lo, hi, periodic, walls=None, config=None, 
         Periodic axes.
     walls : Walls, optional
         Walls to store.
-    config, stats : dict, optional
-        JSON-serialisable configuration and statistics.
+    config : dict, optional
+        JSON-serialisable configuration.
+    stats : dict, PackStats or StageRecord, optional
+        Statistics (stored as JSON).
     log : list of dict, optional
         Log records.
     state : dict of str to ndarray, optional

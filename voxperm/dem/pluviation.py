@@ -19,7 +19,7 @@ Steps (see :func:`pluviate`):
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -31,7 +31,8 @@ from .particles import Assembly, flat_quaternions, random_quaternions, spatial_o
 from .sampling import sample_grains
 from .simulation import Settings, Simulation, Walls
 
-__all__ = ["release_assembly", "make_simulation", "pluviate", "PluviationResult", "pack_stats"]
+__all__ = ["release_assembly", "make_simulation", "pluviate", "PluviationResult", "PackStats", "pack_stats",
+           "packing_stats"]
 
 
 def _rsa(radii, lo, hi, periodic, rng, max_tries=2000):
@@ -246,7 +247,7 @@ class PluviationResult:
         Whether the stop criteria were met.
     log : list of dict
         One record per check interval (energies, contacts, ratios).
-    stats : dict
+    stats : PackStats
         :func:`pack_stats` of the final state, with ``settled`` and ``seed``.
     """
 
@@ -254,7 +255,7 @@ class PluviationResult:
     simulation: Simulation
     settled: bool
     log: list = field(default_factory=list)
-    stats: dict = field(default_factory=dict)
+    stats: PackStats | None = None
 
 
 def _log_line(sim, ke_ref, wall_s):
@@ -271,7 +272,67 @@ def _log_line(sim, ke_ref, wall_s):
                 max_overlap_ratio=float(ratio.max()) if len(ratio) else 0.0)
 
 
-def pack_stats(sim: Simulation, cfg: PackConfig | None = None, seconds=None, steps=None) -> dict:
+@dataclass
+class PackStats:
+    """Summary of a packing state (stored as the packing's ``stats``, JSON).
+
+    Attributes
+    ----------
+    n_particles, n_pebbles : int
+    class_counts : dict
+        Bodies per class name.
+    porosity : float or None
+        Of the bed interior (None when the bed is too small for the margin;
+        ``porosity_note`` says why).
+    bed_surface_m, porosity_margin_m : float or None
+        The free surface and the margin kept from walls, floor and surface.
+    coordination_number, coordination_number_no_rattlers : float
+    unbalanced_ratio, max_overlap_ratio : float
+    lost_particles : int
+        Grains that left the box through a wall.
+    simulated_time_s, dt_s : float
+    steps, seconds, particle_steps_per_second : optional
+        The run's cost.
+    stokes_number, terminal_velocity_m_s : float, optional
+        Of the grains, when settling through a fluid.
+    settled : bool, optional
+        Whether the stop criteria were met (pluviations).
+    seed : int, optional
+    """
+
+    n_particles: int
+    n_pebbles: int
+    class_counts: dict
+    porosity: float | None
+    coordination_number: float
+    coordination_number_no_rattlers: float
+    unbalanced_ratio: float
+    max_overlap_ratio: float
+    lost_particles: int
+    simulated_time_s: float
+    dt_s: float
+    bed_surface_m: float | None = None
+    porosity_margin_m: float | None = None
+    porosity_note: str | None = None
+    steps: int | None = None
+    seconds: float | None = None
+    particle_steps_per_second: float | None = None
+    stokes_number: float | None = None
+    terminal_velocity_m_s: float | None = None
+    settled: bool | None = None
+    seed: int | None = None
+
+    def to_dict(self) -> dict:
+        """The statistics as plain values (JSON); unset optional fields are left out.
+
+        Returns
+        -------
+        dict
+        """
+        return {k: v for k, v in asdict(self).items() if v is not None or k == "porosity"}
+
+
+def pack_stats(sim: Simulation, cfg: PackConfig | None = None, seconds=None, steps=None) -> PackStats:
     """Summary of a packing state.
 
     Parameters
@@ -288,29 +349,21 @@ def pack_stats(sim: Simulation, cfg: PackConfig | None = None, seconds=None, ste
 
     Returns
     -------
-    dict
-        Counts (per class), porosity of the bed interior, its surface and
-        margin, coordination numbers, unbalanced-force ratio, largest overlap
-        ratio, lost grains, the run's cost, simulated time and time step.
+    PackStats
     """
     asm = sim.assembly
-    xyzr = asm.spheres_xyzr()
     lo, hi = sim.lo.copy(), sim.hi.copy()
     lo[2] = 0.0 if cfg is not None else lo[2]
-    stats = dict(n_particles=int(sim.n_bodies), n_pebbles=int(len(sim.prad)))
     names = list(sim.class_names)
     counts = np.bincount(asm.shape_class, minlength=len(names))
-    stats["class_counts"] = {n: int(c) for n, c in zip(names, counts)}
+    bed = {}
     try:
-        bm = measure_bed(xyzr, lo, hi, tuple(sim.periodic))
-        stats.update(porosity=bm.porosity, bed_surface_m=bm.surface, porosity_margin_m=bm.margin)
+        bm = measure_bed(asm.spheres_xyzr(), lo, hi, tuple(sim.periodic))
+        bed = dict(porosity=bm.porosity, bed_surface_m=bm.surface, porosity_margin_m=bm.margin)
     except ValueError as e:
-        stats.update(porosity=None, porosity_note=str(e))
-    stats["coordination_number"] = float(sim.coordination_number())
-    stats["coordination_number_no_rattlers"] = float(sim.coordination_number(exclude_rattlers=True))
-    stats["unbalanced_ratio"] = float(sim.unbalanced_force_ratio())
+        bed = dict(porosity=None, porosity_note=str(e))
     pc = sim.pair_contacts()
-    stats["max_overlap_ratio"] = float((pc["overlap"] / np.minimum(sim.prad[pc["i"]], sim.prad[pc["j"]])).max()) \
+    max_ov = float((pc["overlap"] / np.minimum(sim.prad[pc["i"]], sim.prad[pc["j"]])).max()) \
         if len(pc["i"]) else 0.0
     # grains that left the box through a wall
     inside = np.ones(sim.n_bodies, bool)
@@ -318,25 +371,29 @@ def pack_stats(sim: Simulation, cfg: PackConfig | None = None, seconds=None, ste
         if not sim.periodic[a]:
             inside &= (sim.pos[:, a] >= lo[a]) & (sim.pos[:, a] <= hi[a])
     inside &= sim.pos[:, 2] >= lo[2]
-    stats["lost_particles"] = int((~inside).sum())
+    st = PackStats(n_particles=int(sim.n_bodies), n_pebbles=int(len(sim.prad)),
+                   class_counts={n: int(c) for n, c in zip(names, counts)},
+                   coordination_number=float(sim.coordination_number()),
+                   coordination_number_no_rattlers=float(sim.coordination_number(exclude_rattlers=True)),
+                   unbalanced_ratio=float(sim.unbalanced_force_ratio()), max_overlap_ratio=max_ov,
+                   lost_particles=int((~inside).sum()), simulated_time_s=float(sim.t),
+                   dt_s=float(sim.dt), **bed)
     if steps is not None:
-        stats["steps"] = int(steps)
+        st.steps = int(steps)
     if seconds is not None:
-        stats["seconds"] = float(seconds)
+        st.seconds = float(seconds)
         if steps:
-            stats["particle_steps_per_second"] = float(sim.n_bodies * steps / max(seconds, 1e-12))
-    stats["simulated_time_s"] = float(sim.t)
-    stats["dt_s"] = float(sim.dt)
+            st.particle_steps_per_second = float(sim.n_bodies * steps / max(seconds, 1e-12))
     if cfg is not None and cfg.fluid is not None:
         d = sim.drag_d
         v = terminal_velocity(sim.weight * cfg.gravity, d, cfg.fluid.density, cfg.fluid.viscosity)
         tau = sim.mass / (3 * np.pi * cfg.fluid.viscosity * d)
-        stats["stokes_number"] = float(np.max(tau * v / d))
-        stats["terminal_velocity_m_s"] = float(np.mean(v))
-    return stats
+        st.stokes_number = float(np.max(tau * v / d))
+        st.terminal_velocity_m_s = float(np.mean(v))
+    return st
 
 
-def packing_stats(pk) -> dict:
+def packing_stats(pk) -> PackStats:
     """:func:`pack_stats` of a stored packing (counts, bed porosity, coordination).
 
     Parameters
@@ -346,8 +403,8 @@ def packing_stats(pk) -> dict:
 
     Returns
     -------
-    dict
-        The keys of :func:`pack_stats` without a run's cost.
+    PackStats
+        Without a run's cost.
     """
     sim = Simulation(pk.assembly, pk.walls, lo=pk.lo, hi=pk.hi, periodic=pk.periodic,
                      settings=Settings())
@@ -383,7 +440,7 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
     >>> from voxperm.dem.config import load_config
     >>> cfg = load_config().with_overrides(n_particles=60, max_time=0.02)
     >>> res = pluviate(cfg, progress=False)
-    >>> res.stats["n_particles"], res.stats["lost_particles"]
+    >>> res.stats.n_particles, res.stats.lost_particles
     (60, 0)
     """
     from .packing import read_checkpoint, write_checkpoint
@@ -434,6 +491,6 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
             bar.close()
     seconds = wall0 + time.perf_counter() - t_start
     stats = pack_stats(sim, cfg, seconds=seconds, steps=sim.step)
-    stats["settled"] = settled
-    stats["seed"] = cfg.seed
+    stats.settled = settled
+    stats.seed = cfg.seed
     return PluviationResult(sim.assembly, sim, settled, log, stats)

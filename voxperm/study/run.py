@@ -280,9 +280,8 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
 
     Returns
     -------
-    dict
-        The summary (also DIR/summary.json), with ``times_s`` and
-        ``failed_tasks``.
+    StudySummary
+        Also written to DIR/summary.json.
 
     Raises
     ------
@@ -297,7 +296,7 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
     >>> from voxperm.study import load_study, run_study
     >>> cfg = load_study("examples/paper_homogeneous.toml", quick=True)   # doctest: +SKIP
     >>> summary = run_study(cfg, "study_quick", workers=0)                # doctest: +SKIP
-    >>> [round(s["ai"], 2) for s in summary["stages"]]                    # doctest: +SKIP
+    >>> [round(s.ai, 2) for s in summary.stages]                          # doctest: +SKIP
     """
     from .report import analyse, write_report
 
@@ -318,11 +317,11 @@ def run_study(cfg, out_dir, *, resume: bool = False, scheduler=None, workers=Non
     times["tasks_s"] = time.perf_counter() - t
     t = time.perf_counter()
     summary = analyse(cfg, out, records)
-    summary["times_s"] = times
-    summary["failed_tasks"] = failures
+    summary.times_s = times
+    summary.failed_tasks = failures
     write_report(cfg, out, summary)
     times["analysis_s"] = time.perf_counter() - t
-    write_json(out / "summary.json", summary)
+    write_json(out / "summary.json", summary.to_dict())
     return summary
 
 
