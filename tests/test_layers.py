@@ -109,3 +109,15 @@ def test_no_function_over_80_lines_outside_numba_kernels():
             if n.end_lineno - start + 1 > 80:
                 long.append(f"{p.relative_to(ROOT)}:{n.lineno} {n.name}")
     assert long == []
+
+
+def test_a_solve_needs_no_unix_only_module():
+    """`resource` does not exist on Windows: with it blocked, a solve still runs and
+    reports its peak memory (through psutil if present, else NaN)."""
+    code = ("import sys; sys.modules['resource'] = None\n"
+            "import numpy as np, voxperm\n"
+            "r = voxperm.permeability(np.ones((6, 6, 6), bool), 1e-6, axis='x')\n"
+            "print(r.axes['x'].k_m2 > 0, type(r.peak_memory_mb).__name__)")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split() == ["True", "float"]

@@ -177,3 +177,17 @@ def test_rotational_drag_of_a_spinning_sphere():
     w = sim.angular_velocity()[0, 2]
     assert w == pytest.approx(100.0 * np.exp(-sim.t / tau), rel=0.01)
     assert sim.assembly.velocity[0] == pytest.approx(np.zeros(3), abs=1e-12)
+
+
+def test_readme_python_quick_start_runs(capsys, monkeypatch):
+    """The README's Python block runs as written, from the repository root."""
+    import re
+
+    monkeypatch.chdir(ROOT)
+    code = re.search(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S).group(1)
+    exec(compile(code, "README.md", "exec"), {})
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2
+    assert 75 < float(lines[0].split()[0]) < 92                 # the demo's k along z (mD)
+    porosity, k = map(float, lines[1].split())
+    assert 0.3 < porosity < 0.7 and k > 0
