@@ -65,6 +65,11 @@ def _needs(fn):
     return need
 
 
+def _classes(tree):
+    """Public classes of a module."""
+    return [n for n in tree.body if isinstance(n, ast.ClassDef) and not n.name.startswith("_")]
+
+
 def _callables(tree):
     """(qualified name, function node) of public module functions and methods."""
     for node in tree.body:
@@ -81,7 +86,11 @@ def _callables(tree):
 def missing_sections(source: str, examples_for=()):
     """``{name: sorted missing sections}`` of the public callables in ``source``."""
     out = {}
-    for name, fn in _callables(ast.parse(source)):
+    tree = ast.parse(source)
+    for cls in _classes(tree):
+        if not ast.get_docstring(cls):
+            out[cls.name] = ["docstring"]
+    for name, fn in _callables(tree):
         doc = ast.get_docstring(fn)
         if not doc:
             out[name] = ["docstring"]
@@ -124,8 +133,12 @@ def bare():
 
 def _private(a):
     return a
+
+class Undocumented:
+    x: int = 0
 '''
-    assert missing_sections(src) == {"bad": ["Parameters", "Raises", "Returns"], "bare": ["docstring"]}
+    assert missing_sections(src) == {"bad": ["Parameters", "Raises", "Returns"], "bare": ["docstring"],
+                                     "Undocumented": ["docstring"]}
 
 
 API_FUNCTIONS = {name for name in voxperm.__all__

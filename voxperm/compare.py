@@ -29,6 +29,22 @@ __all__ = ["Comparison", "MethodRow", "compare"]
 
 @dataclass
 class MethodRow:
+    """One method of a :class:`Comparison`.
+
+    Attributes
+    ----------
+    method : str
+        E.g. ``"FD (MAC)"``, ``"FD extrapolated"``, ``"PNM (snow2, pyramids_and_cuboids)"``.
+    k_m2, k_mD : float
+    seconds : float
+        Time of the method (its own process when isolated).
+    peak_memory_mb : float
+        Its peak resident memory (NaN where not measured separately).
+    difference : float
+        ``(k - k_ref) / k_ref``.
+    details : dict
+        Method-specific numbers (levels, network size, ...).
+    """
     method: str
     k_m2: float
     k_mD: float
@@ -40,6 +56,19 @@ class MethodRow:
 
 @dataclass
 class Comparison:
+    """FD and PNM permeability of one image along one axis (:func:`compare`).
+
+    Attributes
+    ----------
+    axis : str
+    reference : str
+        The method the differences are taken against.
+    k_reference_m2 : float
+    rows : list of MethodRow
+    shape : tuple
+    voxel_size_m : tuple
+    porosity : float
+    """
     axis: str
     reference: str
     k_reference_m2: float

@@ -40,6 +40,37 @@ __all__ = ["StudyConfig", "load_study", "ConfigError"]
 
 @dataclass(frozen=True)
 class StudyConfig:
+    """A study: the pack configuration plus the ``[study]`` table (see the module docstring).
+
+    Attributes
+    ----------
+    name : str
+    pack : PackConfig
+        The pluviation.
+    stresses_mpa : tuple of float
+        Compaction stages, from 0.
+    packing : str, optional
+        A stored packing to start from instead of a pluviation.
+    cube, margin : float
+        Edge of the imaged central cube and its least distance to walls, floor and surface (m).
+    voxels_per_diameter, voxel_size : float, optional
+        Resolution of the images (one of them).
+    draw : {'ellipsoid', 'pebbles'}
+    axes : tuple of str
+        Flow axes solved.
+    rtol, viscosity : float
+        Solver settings.
+    pnm : bool
+        Also the pore-network estimate per solve.
+    youngs_modulus, gravity_ramp, max_steps_per_stage
+        Compaction settings (:class:`~voxperm.dem.compaction.CompactionConfig`).
+    solve_threads : int
+        numba threads of each solve task.
+    source : str
+        The config file.
+    notes : dict
+        ``[study.notes]``: text for the report (changes no result).
+    """
     name: str
     pack: PackConfig
     stresses_mpa: tuple = (0.0,)
