@@ -7,7 +7,7 @@ TSTAMP := $(VENV)/.installed-test
 DSTAMP := $(VENV)/.installed-docs
 LSTAMP := $(VENV)/.installed-lint
 
-.PHONY: demo test test-all bench docs lint clean
+.PHONY: demo test test-all bench docs lint mpi clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -50,6 +50,14 @@ docs: $(DSTAMP)
 lint: $(LSTAMP)
 	$(BIN)/lint-imports
 	$(BIN)/ruff check voxperm tests benchmarks
+
+## mpi: MPI, PETSc and petsc4py for the PETSc backend (tools/install-mpi.sh: Debian's
+## petsc-dev as root, or the PETSc of PETSC_DIR, e.g. a cluster module)
+MSTAMP := $(VENV)/.installed-mpi
+mpi: $(MSTAMP)
+$(MSTAMP): tools/install-mpi.sh | $(STAMP)
+	bash tools/install-mpi.sh $(BIN)/python
+	touch $@
 
 ## bench: solver and DEM benchmarks (prints tables; see README)
 bench: $(STAMP)

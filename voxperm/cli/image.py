@@ -38,6 +38,10 @@ def register(sub) -> None:
                    help="pressure Schur-complement approximation (default lsc)")
     s.add_argument("--wall", default="corner", choices=("corner", "mirror"),
                    help="tangential no-slip rule at staircase corners (default corner)")
+    s.add_argument("--backend", default="serial", choices=("serial", "petsc"),
+                   help="linear solver: voxperm's own (default) or PETSc's (make mpi installs it)")
+    s.add_argument("--petsc-options", metavar="OPTS",
+                   help='PETSc options for --backend petsc, e.g. "-ksp_monitor" (PETSC_OPTIONS works too)')
     s.add_argument("--json", help="write the result as JSON to this file")
     s.add_argument("--fields", help="write velocity and pressure to OUT.h5 or OUT.vti")
     s.add_argument("--resume", action="store_true",
@@ -92,7 +96,7 @@ def _cmd_solve(args):
     kw = dict(bc=args.bc, viscosity=args.viscosity, fluid=args.fluid,
               p_in=args.p_in, p_out=args.p_out, density=args.density, rtol=args.rtol,
               maxiter=args.maxiter, schur=args.schur, wall=args.wall,
-              progress=not args.quiet)
+              progress=not args.quiet, backend=args.backend, petsc_options=args.petsc_options)
     if args.refine and args.refine > 1 and args.fields:
         raise InputError("--fields cannot be combined with --refine: solve once to write fields")
     if args.resume and not args.json:

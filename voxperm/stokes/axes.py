@@ -22,7 +22,8 @@ from .refine import refine_study
 
 __all__ = ["solve_axes", "fingerprint", "permeability_tensor"]
 
-_FINGERPRINT_KEYS = ("bc", "fluid", "p_in", "p_out", "viscosity", "density", "rtol", "schur", "wall")
+_FINGERPRINT_KEYS = ("bc", "fluid", "p_in", "p_out", "viscosity", "density", "rtol", "schur", "wall",
+                     "backend")
 
 
 def fingerprint(pore, voxel_size, settings: dict, refine: int = 0) -> str:

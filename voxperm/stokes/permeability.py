@@ -25,6 +25,7 @@ import numpy as np
 
 from ..io.images import ImageError, check_pore, parse_voxel_size
 from ..porespace import AXES, axis_index, flowing_fluid, percolating_fluid_periodic
+from ..errors import InputError
 from ..units import MILLIDARCY_M2, peak_memory_mb
 from .mac import _shift, assemble
 from .precond import precision_for
@@ -320,7 +321,8 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
                  fluid: str = "liquid", p_in: float | None = None, p_out: float | None = None,
                  density: float | None = None, rtol: float = 1e-6, maxiter: int = 2000,
                  schur: str = "lsc", wall: str = "corner", progress: bool = False,
-                 return_fields: bool = False) -> PermeabilityResult:
+                 return_fields: bool = False, backend: str = "serial",
+                 petsc_options: str | None = None) -> PermeabilityResult:
     """Directional permeability of a binary voxel image.
 
     Parameters
@@ -355,6 +357,12 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
     return_fields : bool
         Keep cell-centred velocity (m/s) and pressure (Pa) per axis in
         ``result.fields``.
+    backend : {'serial', 'petsc'}
+        The solver of the same MAC system: voxperm's own (GMRES with the AMG
+        block preconditioner), or PETSc's (FGMRES with a fieldsplit Schur
+        preconditioner, :mod:`voxperm.stokes.petsc`; ``make mpi`` installs it).
+    petsc_options : str, optional
+        PETSc options for ``backend='petsc'``, e.g. ``"-ksp_monitor"``.
 
     Returns
     -------
@@ -391,7 +399,10 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
     h_ref = min(vs)
     spacing = tuple(v / h_ref for v in vs)
     flow = _Flow(pore.shape, spacing, h_ref, bc, fluid, mu, rho, drive, p_out)
-    solver = _AxisSolver(rtol, maxiter, schur, progress, reuse=bc == "periodic" and len(axes) > 1)
+    if backend not in ("serial", "petsc"):
+        raise InputError(f"unknown backend {backend!r}: use `backend` serial or petsc")
+    solver = _AxisSolver(rtol, maxiter, schur, progress, reuse=bc == "periodic" and len(axes) > 1,
+                         backend=backend, petsc_options=petsc_options)
     results, fields = {}, {}
     tensor = np.zeros((3, 3)) if (bc == "periodic" and len(axes) == 3) else None
     for a in axes:
@@ -462,12 +473,17 @@ class _AxisSolver:
     axis has other unknowns and the basis is freed before the next set-up.
     """
 
-    def __init__(self, rtol, maxiter, schur, progress, reuse):
+    def __init__(self, rtol, maxiter, schur, progress, reuse, backend="serial", petsc_options=None):
         self.rtol, self.maxiter, self.schur, self.progress = rtol, maxiter, schur, progress
         self.reuse = reuse
+        self.backend, self.petsc_options = backend, petsc_options
         self.cache, self.ws = {}, None
 
     def solve(self, system, key, name):
+        if self.backend == "petsc":
+            from .petsc import petsc_solve
+            return petsc_solve(system, rtol=self.rtol, maxiter=self.maxiter,
+                               options=self.petsc_options, label=name)
         ts = time.perf_counter()
         precision = precision_for(self.rtol)
         if self.ws is None or self.ws.n != system.dofs:
