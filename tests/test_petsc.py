@@ -43,6 +43,7 @@ def test_petsc_gives_the_serial_k(bc):
         assert p.converged and p.relative_residual <= 1e-7 * 10, name
         assert p.k_m2 == pytest.approx(s.k_m2, rel=1e-5), name
         assert p.connected_porosity == s.connected_porosity and p.dofs == s.dofs, name
+        assert p.solver_reason.startswith("CONVERGED") and s.solver_reason == "converged", name
 
 
 @needs_petsc
@@ -53,8 +54,12 @@ def test_petsc_options_pass_through_and_non_convergence_exits_3(tmp_path, capsys
                  "--petsc-options", "-fieldsplit_0_pc_type jacobi -ksp_max_it 3"]) == 3
     err = capsys.readouterr().err
     assert "PETSc KSP stopped without converging" in err and "DIVERGED_MAX_IT" in err
-    # the options of one solve do not leak into the next
-    assert main(["solve", str(SAMPLE), "--backend", "petsc", "--quiet"]) == 0
+    # the options of one solve do not leak into the next; the JSON names the backend
+    js = tmp_path / "k.json"
+    assert main(["solve", str(SAMPLE), "--backend", "petsc", "--quiet", "--json", str(js)]) == 0
+    import json
+    d = json.loads(js.read_text())
+    assert d["backend"] == "petsc" and d["axes"]["z"]["solver_reason"].startswith("CONVERGED")
 
 
 @needs_petsc

@@ -195,7 +195,8 @@ def solve_axes(pore, voxel_size, axes=("x", "y", "z"), *, refine: int = 0, check
                                  bc=kw.get("bc", "walls"), axes={}, peak_memory_mb=peak_memory_mb(),
                                  fluid=kw.get("fluid", "liquid"),
                                  viscosity_pa_s=kw.get("viscosity", 1e-3),
-                                 p_in_pa=kw.get("p_in"), p_out_pa=kw.get("p_out"))
+                                 p_in_pa=kw.get("p_in"), p_out_pa=kw.get("p_out"),
+                                 backend=kw.get("backend", "serial"))
     res.axes = {a: (done[a] if a in done else res.axes[a]) for a in axes}
     res.tensor_m2 = permeability_tensor(res, axes)
     if checkpoint is not None:

@@ -84,6 +84,9 @@ class AxisResult:
         Porosity of the flowing pore space.
     iterations, relative_residual, converged
         Of the linear solve (true relative residual).
+    solver_reason : str
+        Why the solver stopped (``converged``; with PETSc its converged reason,
+        e.g. ``CONVERGED_RTOL``).
     seconds, setup_seconds : float
         Total and preconditioner set-up time.
     dofs : int
@@ -115,6 +118,7 @@ class AxisResult:
     iterations: int = 0
     relative_residual: float = 0.0
     converged: bool = True
+    solver_reason: str = ""
     seconds: float = 0.0
     setup_seconds: float = 0.0
     dofs: int = 0
@@ -185,6 +189,7 @@ class PermeabilityResult:
     viscosity_pa_s: float = 1e-3
     p_in_pa: float | None = None
     p_out_pa: float | None = None
+    backend: str = "serial"
     fields: dict | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
@@ -208,6 +213,7 @@ class PermeabilityResult:
             "axes": {},
             "tensor_m2": self.tensor_m2,
             "peak_memory_mb": self.peak_memory_mb,
+            "backend": self.backend,
         }
         for name, r in self.axes.items():
             d["axes"][name] = r.to_dict()
@@ -431,7 +437,7 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
     return PermeabilityResult(shape=tuple(pore.shape), voxel_size_m=vs, porosity=float(pore.mean()),
                               bc=bc, axes=results, tensor_m2=None if tensor is None else tensor.tolist(),
                               peak_memory_mb=peak_memory_mb(), fluid=fluid, viscosity_pa_s=mu,
-                              p_in_pa=p_in, p_out_pa=p_out,
+                              p_in_pa=p_in, p_out_pa=p_out, backend=backend,
                               fields=fields if return_fields else None)
 
 
@@ -557,7 +563,7 @@ class _Flow:
         return AxisResult(
             axis=name, k_m2=k, k_mD=k / MILLIDARCY_M2, percolates=True, connected_porosity=cporo,
             iterations=info.iterations, relative_residual=info.relative_residual,
-            converged=info.converged, seconds=seconds,
+            converged=info.converged, solver_reason=info.reason, seconds=seconds,
             setup_seconds=info.setup_seconds, dofs=info.dofs,
             k_mean_velocity_m2=m["k_mv"] * h_ref**2,
             flux_in_m3s=(q_in / q_out) * k * scale if q_out else 0.0,
