@@ -7,10 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SAMPLE, slit
+from conftest import SAMPLE, drag_K, slit
 
 from voxperm.cli import main
-from voxperm.generators import sc_sphere_array
 from voxperm.io import read_image
 from voxperm.stokes import permeability, refine_study
 
@@ -99,15 +98,9 @@ def test_corner_rule_is_the_accurate_one():
     """The method page's claim: at 32 voxels per cell and c = 0.345 the corner rule
     gives Zick & Homsy's drag within 1 % (K = 15.61 against 15.55 from their table at
     the image's c), the textbook mirror rule 6.5 % too high (K = 16.56)."""
-    n = 32
-    im = sc_sphere_array(n, 0.343)
-    c = 1 - im.mean()
-    a = (3 * c / (4 * np.pi)) ** (1 / 3)
-    zh = float(np.exp(np.interp(c, [0.216, 0.343, 0.45], np.log([7.442, 15.4, 28.1]))))
     K = {}
     for wall in ("corner", "mirror"):
-        k = permeability(im, 1.0 / n, axis="x", bc="periodic", rtol=1e-8, wall=wall).axes["x"].k_m2
-        K[wall] = 2 * a * a / (9 * c * k)
+        K[wall], zh = drag_K(32, 0.343, wall=wall)
     assert abs(K["corner"] / zh - 1) < 0.01
     assert K["mirror"] / zh - 1 > 0.04
 
