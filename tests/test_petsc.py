@@ -95,3 +95,23 @@ def test_without_petsc4py_the_error_says_make_mpi(monkeypatch):
         permeability(np.ones((6, 6, 6), bool), 1e-6, axis="x", backend="petsc")
     monkeypatch.setattr("importlib.util.find_spec", lambda name: None)
     assert petsc.petsc_available() is False
+
+
+def test_unknown_backend_is_refused():
+    from voxperm.errors import InputError
+
+    with pytest.raises(InputError, match="unknown backend 'gpu'.*`backend`"):
+        permeability(np.ones((6, 6, 6), bool), 1e-6, axis="x", backend="gpu")
+
+
+@needs_petsc
+def test_malformed_petsc_options_are_refused(capsys):
+    from voxperm.cli import main
+    from voxperm.errors import InputError
+
+    with pytest.raises(InputError, match="does not start with '-'"):
+        permeability(np.ones((6, 6, 6), bool), 1e-6, axis="x", backend="petsc",
+                     petsc_options="ksp_monitor")
+    assert main(["solve", str(SAMPLE), "--backend", "petsc", "--quiet",
+                 "--petsc-options", "ksp_type gmres"]) == 2
+    assert "does not start with '-'" in capsys.readouterr().err

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import argparse
 import re
-import sys
 
 from .._version import __version__
 from ..errors import VoxpermError
 from . import dem, image, pnm, raster, study
+from ._common import say_error
 
 GROUPS = (image, dem, raster, pnm, study)
 """Command groups, in the order ``voxperm --help`` lists them."""
@@ -85,5 +85,5 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except VoxpermError as e:
-        print(f"voxperm: error: {cli_message(str(e))}", file=sys.stderr)
+        say_error(cli_message(str(e)))
         return e.exit_code

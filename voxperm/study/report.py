@@ -193,7 +193,7 @@ def analyse(cfg, out, records) -> StudySummary:
     out : Path
         The study folder (its images/ and solves/ are read).
     records : list of StageRecord
-        The compaction's stage records (dicts of older files are accepted).
+        The compaction's stage records (older files load through ``StageRecord.from_dict``).
 
     Returns
     -------
@@ -202,7 +202,7 @@ def analyse(cfg, out, records) -> StudySummary:
     out = Path(out)
     stages = []
     for i, rec in enumerate(records):
-        rec = rec.to_dict() if hasattr(rec, "to_dict") else rec
+        rec = rec.to_dict()
         img = _read(out / "images" / f"stage_{i:03d}.json") or {}
         k = {}
         sec = {}
@@ -365,7 +365,7 @@ def write_report(cfg, out, summary):
         From :func:`analyse` (its JSON form is what the report renders).
     """
     out = Path(out)
-    summary = summary.to_dict() if hasattr(summary, "to_dict") else summary
+    summary = summary.to_dict()
     figs = _figures(cfg, out, summary)
     names = sorted({n for s in summary["stages"] for n in s.get("mean_inclination_deg", {})})
     L = [f"# voxperm study: {cfg.name}", "",
