@@ -33,6 +33,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from ..errors import InputError
+from ..io.images import atomic_write
 from .fabric import fabric_summary, love_weber_stress
 from .measure import cell_spheres, interior_box, porosity_in_box, porosity_profile
 from .servo import add_top_wall, set_servo, wall_area
@@ -497,7 +498,6 @@ def _write_stage(path, pk, cfg, sim, rec, index, source):
     """Append stage ``index`` to the stage file (copy, add, rename)."""
     import h5py
 
-    from ..io.images import atomic_write
     from .packing import write_packing_group
 
     with atomic_write(path) as tmp:

@@ -36,6 +36,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..geometry import bed_surface, quat_to_matrix
+from ..io.packing import PackingError, open_packing_group, read_packing_group, read_table
 
 __all__ = ["Grains", "GrainsError", "read_grains", "read_grain_csv",
            "grains_from_arrays", "sample_box", "periodic_copies", "SPHERE", "ELLIPSOID", "CLUMP"]
@@ -281,8 +282,6 @@ def read_grains(path, stage=None, draw: str = "ellipsoid", scale: float = 1.0) -
     >>> g.n_bodies, sorted(g.counts().items())
     (300, [('clump', 0), ('ellipsoid', 195), ('sphere', 105)])
     """
-    from ..io.packing import PackingError, open_packing_group, read_packing_group
-
     path = Path(path)
     if path.suffix.lower() in (".csv", ".txt"):
         if stage is not None:
@@ -320,8 +319,6 @@ def read_grain_csv(path, scale: float = 1.0, box=None, periodic=(False, False, F
         For a header without r or a, b, c, a zero quaternion, non-positive
         semi-axes or radii; each names the line.
     """
-    from ..io.packing import read_table
-
     cols, data = read_table(path, need=("x", "y", "z"), error=GrainsError)
     data = data.copy()
     ell = all(c in cols for c in ("a", "b", "c"))
