@@ -100,44 +100,93 @@ def _periodic_windings(pore: np.ndarray):
     ``wraps[root, d]`` True when that cluster has non-zero winding along ``d``.
     """
     labels, n = ndimage.label(pore, structure=_FACE_STRUCTURE)
-    # Edges between labels across each periodic face, with the shift crossed.
-    edges = []
-    for d in range(3):
+    p, q, shift = periodic_face_edges(labels)
+    root, wraps = cluster_windings(n, p, q, shift)
+    return labels, root, wraps
+
+
+def periodic_face_edges(labels: np.ndarray, axes=(0, 1, 2)):
+    """Links between the labels on opposite faces of a periodic box.
+
+    Parameters
+    ----------
+    labels : (nx, ny, nz) int ndarray
+        A non-periodic labelling (0 = solid).
+    axes : sequence of int
+        The periodic axes.
+
+    Returns
+    -------
+    p, q : ndarray of int
+        Label on the high face and the label it touches on the low face.
+    shift : (m, 3) int ndarray
+        The cell shift crossed going from ``p`` to ``q`` (+1 along the axis).
+    """
+    ps, qs, ss = [], [], []
+    for d in axes:
         lo = np.take(labels, 0, axis=d)
         hi = np.take(labels, -1, axis=d)
         m = (lo > 0) & (hi > 0)
         if m.any():
             pairs = np.unique(np.stack([hi[m], lo[m]], axis=1), axis=0)
-            for p, q in pairs:
-                edges.append((int(p), int(q), d))
+            s = np.zeros((len(pairs), 3), dtype=np.int64)
+            s[:, d] = 1
+            ps.append(pairs[:, 0])
+            qs.append(pairs[:, 1])
+            ss.append(s)
+    if not ps:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3), np.int64)
+    return (np.concatenate(ps).astype(np.int64), np.concatenate(qs).astype(np.int64),
+            np.concatenate(ss))
+
+
+def cluster_windings(n: int, p, q, shift):
+    """Clusters of a label graph and their windings around a periodic box.
+
+    Parameters
+    ----------
+    n : int
+        Number of labels (1 .. n; 0 is solid).
+    p, q : array of int
+        Linked labels.
+    shift : (m, 3) int array
+        Cells crossed going from ``p`` to ``q`` (zero for links inside the box).
+
+    Returns
+    -------
+    root : (n + 1,) int ndarray
+        The cluster of each label (the label that started it; 0 for 0).
+    wraps : (n + 1, 3) bool ndarray
+        ``wraps[root, d]``: the cluster reaches its own image along ``d``
+        (a closed loop of links with non-zero net shift along ``d``).
+    """
     adj = [[] for _ in range(n + 1)]
-    for p, q, d in edges:
-        shift = np.zeros(3, dtype=np.int64)
-        shift[d] = 1
-        adj[p].append((q, shift))  # going from the high face to the low face: +1 cell
-        adj[q].append((p, -shift))
+    for a, b, s in zip(np.asarray(p).tolist(), np.asarray(q).tolist(), np.asarray(shift).tolist()):
+        s = np.asarray(s, dtype=np.int64)
+        adj[a].append((b, s))
+        adj[b].append((a, -s))
     root = np.zeros(n + 1, dtype=np.int64)
     offset = np.zeros((n + 1, 3), dtype=np.int64)
     seen = np.zeros(n + 1, dtype=bool)
     wraps = np.zeros((n + 1, 3), dtype=bool)
+    root[1:] = np.arange(1, n + 1)
     for start in range(1, n + 1):
-        if seen[start]:
+        if seen[start] or not adj[start]:
             continue
         seen[start] = True
-        root[start] = start
         stack = [start]
         while stack:
-            p = stack.pop()
-            for q, s in adj[p]:
-                o = offset[p] + s
-                if not seen[q]:
-                    seen[q] = True
-                    root[q] = start
-                    offset[q] = o
-                    stack.append(q)
+            a = stack.pop()
+            for b, s in adj[a]:
+                o = offset[a] + s
+                if not seen[b]:
+                    seen[b] = True
+                    root[b] = start
+                    offset[b] = o
+                    stack.append(b)
                 else:
-                    wraps[start] |= o != offset[q]
-    return labels, root, wraps
+                    wraps[start] |= o != offset[b]
+    return root, wraps
 
 
 def percolating_fluid_periodic(pore: np.ndarray, axis=None) -> np.ndarray:

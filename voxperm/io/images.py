@@ -469,7 +469,7 @@ def write_json(path, data) -> Path:
 def write_image(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), attrs=None, extra=None) -> Path:
     """Write a pore image to HDF5 in the voxperm layout.
 
-    Dataset ``image`` (uint8, 1 = pore, gzip), attributes ``voxel_size``
+    Dataset ``image`` (uint8, 1 = pore, gzip, one chunk per x-layer), attributes ``voxel_size``
     (metres, 3 floats), ``origin`` (metres) and any ``attrs``.  The file is
     written to a temporary name and renamed, so an existing file is never left
     half-written.
@@ -508,8 +508,9 @@ def write_image(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), attrs=None, extr
     path = Path(path)
     with atomic_write(path) as tmp:
         with h5py.File(tmp, "w") as f:
+            # one x-layer per chunk: a slab of layers (one MPI rank's part) reads only its chunks
             ds = f.create_dataset("image", data=pore.astype(np.uint8), compression="gzip",
-                                  compression_opts=4, chunks=True)
+                                  compression_opts=4, chunks=(1,) + pore.shape[1:])
             ds.attrs["voxel_size"] = np.asarray(vs)
             ds.attrs["origin"] = np.asarray(origin, dtype=float)
             ds.attrs["axes"] = "xyz"

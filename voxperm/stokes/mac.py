@@ -312,10 +312,39 @@ def _pressure_unknowns(fluid, periodic):
 
 
 def _viscous_block(fid, lo, hi, coords, w, c, d, axis, periodic, wall):
-    """The viscous rows of the faces normal to ``d`` (numba kernel ``viscous_rows``).
+    """The viscous rows of the faces normal to ``d`` as CSR (see :func:`viscous_table`)."""
+    cols, vals = viscous_table(fid, lo, hi, coords, w, c, d, axis, periodic, wall)
+    return _rows_to_csr(cols, vals, len(w))
+
+
+def viscous_table(fid, lo, hi, coords, w, c, d, axis, periodic, wall):
+    """The viscous rows of the faces at ``coords`` (numba kernel ``viscous_rows``).
+
+    Parameters
+    ----------
+    fid : (mx, my, mz) int ndarray
+        Face numbers of component ``d`` (-1 where the face is no unknown); the
+        numbers may be global (a slab of a distributed system).
+    lo, hi : bool ndarray
+        Fluid state of the voxels below and above each face.
+    coords : tuple of 3 int ndarray
+        The faces whose rows are wanted.
+    w : ndarray
+        Their control-volume weights.
+    c : sequence of 3 float
+        Viscous coefficients ``c_e``.
+    d, axis, periodic, wall
+        Component, flow axis (None if periodic), boundary and wall rule.
+
+    Returns
+    -------
+    cols, vals : (n, 7) ndarray
+        Column (face number, -1 for none) and value of the diagonal and the six
+        neighbours of each row.
 
     Neighbours are found through flat offsets in a one-cell padded copy of the
-    face numbers (wrapped if periodic)."""
+    face numbers (wrapped if periodic).
+    """
     pad_mode = "wrap" if periodic else "constant"
     fshape = fid.shape
     nu = len(w)
@@ -332,12 +361,37 @@ def _viscous_block(fid, lo, hi, coords, w, c, d, axis, periodic, wall):
                       np.array(stride, np.int64), fidp, lop, hip, w, np.asarray(c, float),
                       d, -1 if axis is None else int(axis), periodic, wall == "mirror",
                       cols, vals)
-    return _rows_to_csr(cols, vals, nu)
+    cols[:, 0] = fid[coords]         # the row's own number (the kernel writes its position)
+    return cols, vals
 
 
 def _gradient_block(pid, n_p, coords, g, d, periodic):
-    """The pressure gradient of the faces normal to ``d``: +g on the pressure above the
-    face, -g below it (none outside the image: the boundary pressure is in the rhs)."""
+    """The pressure gradient of the faces normal to ``d`` as CSR (see :func:`gradient_table`)."""
+    gcols, gvals = gradient_table(pid, coords, g, d, periodic)
+    return _rows_to_csr(gcols, gvals, n_p)
+
+
+def gradient_table(pid, coords, g, d, periodic):
+    """The pressure gradient of the faces at ``coords``: +g on the pressure above the
+    face, -g below it (none outside the image: the boundary pressure is in the rhs).
+
+    Parameters
+    ----------
+    pid : (nx, ny, nz) int ndarray
+        Pressure numbers (-1 for none; may be global numbers of a slab).
+    coords : tuple of 3 int ndarray
+        Faces normal to ``d``.
+    g : float
+        Face area.
+    d : int
+        Component.
+    periodic : bool
+
+    Returns
+    -------
+    cols, vals : (n, 2) ndarray
+        Pressure above and below each face (-1 for none) and ``+g, -g``.
+    """
     shape = pid.shape
     nu = len(coords[0])
     if periodic:
@@ -355,4 +409,4 @@ def _gradient_block(pid, n_p, coords, g, d, periodic):
         p_hi = pp[tuple(hi_c)]
     gcols = np.stack([p_hi, p_lo], axis=1)
     gvals = np.tile([g, -g], (nu, 1))
-    return _rows_to_csr(gcols, gvals, n_p)
+    return gcols, gvals

@@ -190,6 +190,8 @@ class PermeabilityResult:
     p_in_pa: float | None = None
     p_out_pa: float | None = None
     backend: str = "serial"
+    ranks: int = 1
+    peak_memory_per_rank_mb: list | None = None
     fields: dict | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
@@ -214,6 +216,9 @@ class PermeabilityResult:
             "tensor_m2": self.tensor_m2,
             "peak_memory_mb": self.peak_memory_mb,
             "backend": self.backend,
+            "ranks": self.ranks,
+            "peak_memory_per_rank_mb": (self.peak_memory_per_rank_mb if self.peak_memory_per_rank_mb
+                                        is not None else [self.peak_memory_mb]),
         }
         for name, r in self.axes.items():
             d["axes"][name] = r.to_dict()
@@ -407,8 +412,16 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
     flow = _Flow(pore.shape, spacing, h_ref, bc, fluid, mu, rho, drive, p_out)
     if backend not in ("serial", "petsc"):
         raise InputError(f"unknown backend {backend!r}: use `backend` serial or petsc")
-    solver = _AxisSolver(rtol, maxiter, schur, progress, reuse=bc == "periodic" and len(axes) > 1,
-                         backend=backend, petsc_options=petsc_options)
+    if backend == "petsc":
+        if return_fields:
+            raise InputError("fields are not gathered from the PETSc ranks: use `backend` serial "
+                             "to write fields")
+        from .petsc import petsc_permeability
+        return petsc_permeability(pore, vs, axis=axis, bc=bc, viscosity=mu, fluid=fluid,
+                                  p_in=p_in, p_out=p_out, density=density, rtol=rtol,
+                                  maxiter=maxiter, wall=wall, options=petsc_options,
+                                  progress=progress)
+    solver = _AxisSolver(rtol, maxiter, schur, progress, reuse=bc == "periodic" and len(axes) > 1)
     results, fields = {}, {}
     tensor = np.zeros((3, 3)) if (bc == "periodic" and len(axes) == 3) else None
     for a in axes:
@@ -430,8 +443,8 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
         m = flow.measure(system, us, a)
         if tensor is not None:
             tensor[:, a] = m["column"]
-        results[name] = flow.axis_result(name, system, us, a, m, info,
-                                         float(conn.sum()) / pore.size, time.perf_counter() - t0)
+        results[name] = flow.axis_result(name, m, info, float(conn.sum()) / pore.size,
+                                         time.perf_counter() - t0, thin_channel_fraction(system, us[a], a))
         if return_fields:
             fields[name] = flow.fields(system, us, p, m["L_ref"])
     return PermeabilityResult(shape=tuple(pore.shape), voxel_size_m=vs, porosity=float(pore.mean()),
@@ -479,17 +492,12 @@ class _AxisSolver:
     axis has other unknowns and the basis is freed before the next set-up.
     """
 
-    def __init__(self, rtol, maxiter, schur, progress, reuse, backend="serial", petsc_options=None):
+    def __init__(self, rtol, maxiter, schur, progress, reuse):
         self.rtol, self.maxiter, self.schur, self.progress = rtol, maxiter, schur, progress
         self.reuse = reuse
-        self.backend, self.petsc_options = backend, petsc_options
         self.cache, self.ws = {}, None
 
     def solve(self, system, key, name):
-        if self.backend == "petsc":
-            from .petsc import petsc_solve
-            return petsc_solve(system, rtol=self.rtol, maxiter=self.maxiter,
-                               options=self.petsc_options, label=name)
         ts = time.perf_counter()
         precision = precision_for(self.rtol)
         if self.ws is None or self.ws.n != system.dofs:
@@ -520,12 +528,20 @@ class _Flow:
 
     def measure(self, system, us, a):
         """Plane fluxes, k by the outlet flux and by the mean velocity (reference units)."""
+        planes = _plane_fluxes(system, us[a], a)
+        sums = [float((us[i] * system.face_weight[i]).sum()) for i in range(3)]
+        return self.measure_sums(planes, sums, a)
+
+    def measure_sums(self, planes, weighted_sums, a):
+        """:meth:`measure` from the plane fluxes along ``a`` and the weighted sums of each
+        velocity component (what ranks of a distributed solve add up)."""
         shape, spacing = self.shape, self.spacing
         L_ref = shape[a] * spacing[a]
         A_ref = float(np.prod([shape[e] * spacing[e] for e in range(3) if e != a]))
-        V_box = int(np.prod(shape)) * system.cell_volume
-        planes = _plane_fluxes(system, us[a], a)
-        mean_u = (us[a] * system.face_weight[a]).sum() * system.cell_volume / V_box
+        cell_volume = float(np.prod(spacing))
+        V_box = int(np.prod(shape)) * cell_volume
+        planes = np.asarray(planes, dtype=float)
+        mean_u = weighted_sums[a] * cell_volume / V_box
         column = None
         if self.bc == "walls":
             q_in, q_out = planes[0], planes[-1]
@@ -535,21 +551,19 @@ class _Flow:
             q_in = q_out = planes.mean()
             k_ref = mean_u  # unit body force
             k_mv = planes.mean() / A_ref
-            column = [float((us[i] * system.face_weight[i]).sum() * system.cell_volume / V_box)
-                      * self.h_ref**2 for i in range(3)]
+            column = [float(weighted_sums[i] * cell_volume / V_box) * self.h_ref**2 for i in range(3)]
         spread = (planes.max() - planes.min()) / max(abs(planes).max(), 1e-300)
         return dict(L_ref=L_ref, A_ref=A_ref, q_in=q_in, q_out=q_out, k_ref=k_ref, k_mv=k_mv,
                     column=column, spread=spread)
 
-    def axis_result(self, name, system, us, a, m, info, cporo, seconds):
-        """The :class:`AxisResult` of one solved axis."""
+    def axis_result(self, name, m, info, cporo, seconds, thin):
+        """The :class:`AxisResult` of one solved axis (``thin``: :func:`thin_channel_fraction`)."""
         h_ref, mu, drive = self.h_ref, self.mu, self.drive
         k = m["k_ref"] * h_ref**2
         # physical flow of the requested drive: Q = k A dP / (mu L)
         L_phys, A_phys = m["L_ref"] * h_ref, m["A_ref"] * h_ref**2
         scale = A_phys * drive / (mu * L_phys)
         q_darcy = k * drive / (mu * L_phys)
-        thin = thin_channel_fraction(system, us[a], a)
         gas = {}
         message = ""
         if thin > 0.25:

@@ -1,8 +1,13 @@
-"""The MAC Stokes system solved by PETSc (``backend="petsc"``; ``make mpi`` installs it).
+"""The MAC Stokes system solved by PETSc, on one or many MPI ranks (``make mpi`` installs it).
 
-The system is the serial backend's, assembled by :func:`voxperm.stokes.mac.assemble`
-(same stencil, boundary rules and unknown numbering), handed to PETSc as one AIJ
-matrix, and solved by FGMRES with a ``PCFIELDSPLIT`` Schur preconditioner:
+``mpiexec -n N voxperm solve IMAGE.h5 --backend petsc`` (or
+:func:`petsc_permeability` run under ``mpiexec``) splits the image into slabs
+of x-layers, one per rank (:mod:`voxperm.stokes.slabs`): each rank reads only
+its slab from the file, the connected pore space is found across the ranks,
+and each rank assembles its rows of the serial backend's MAC system (same
+stencil and boundary rules; unknowns numbered rank by rank) into one
+distributed PETSc AIJ matrix.  It is solved by FGMRES with a
+``PCFIELDSPLIT`` Schur preconditioner:
 
 * upper block-triangular factorisation, velocity block by algebraic multigrid
   (hypre BoomerAMG where PETSc has it, else GAMG);
@@ -15,20 +20,30 @@ be changed: ``options`` (a string such as ``"-ksp_monitor -fieldsplit_0_pc_type
 gamg"``) or the ``PETSC_OPTIONS`` environment variable, which PETSc reads
 itself.
 
-This version runs on one MPI rank: the image and the system are held whole by
-that rank.  Distributing the image by slabs across ranks is not written yet,
-and a run on more ranks is refused with a clear message.
+Rank 0 holds the result; every rank returns it.  A rank that runs out of memory
+prints its number and aborts the MPI job (the other ranks would otherwise wait
+forever in the next collective call).
 """
 from __future__ import annotations
 
+import sys
 import time
+from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, MissingDependencyError
+from ..errors import InputError, MissingDependencyError, VoxpermError
+from ..io.images import ImageError, check_pore, parse_voxel_size
+from ..io.slabs import image_layout, read_slab, split_layers
+from ..porespace import AXES
+from ..units import MILLIDARCY_M2, peak_memory_mb
+from .mac import _shift
+from .permeability import AxisResult, PermeabilityResult, _axes_list, _check_positive, _drive, _Flow
+from .slabs import Slab, SlabNumbering, connected_slab, ghost_layers, slab_rows
 from .solver import ConvergenceError, SolveInfo
 
-__all__ = ["petsc_available", "petsc_solve", "DEFAULT_OPTIONS"]
+__all__ = ["petsc_available", "petsc_permeability", "DEFAULT_OPTIONS", "RankMemoryError"]
 
 DEFAULT_OPTIONS = {
     "ksp_type": "fgmres",
@@ -85,97 +100,288 @@ def _set_defaults(PETSc, opts, amg):
             opts.setValue(k, v)
 
 
-def petsc_solve(system, rtol: float = 1e-6, maxiter: int = 2000, options: str | None = None,
-                label: str = ""):
-    """Solve the saddle-point system of ``system`` with PETSc.
+class RankMemoryError(VoxpermError, MemoryError):
+    """An MPI rank ran out of memory (raised on one rank; with more, the job is aborted)."""
 
-    Parameters
-    ----------
-    system : MacSystem
-        Its matrices must still be held (not released).
-    rtol : float
-        Target relative residual ``||b - K x|| / ||b||``.
-    maxiter : int
-        Largest number of Krylov iterations.
-    options : str, optional
-        PETSc options for this solve, e.g. ``"-ksp_monitor -fieldsplit_0_pc_type gamg"``;
-        they take precedence over :data:`DEFAULT_OPTIONS`.
-    label : str
-        Named in error messages (the axis).
+    exit_code = 4
 
-    Returns
-    -------
-    x : ndarray
-        The solution (velocities of the x, y, z faces, then pressures).
-    info : SolveInfo
-        Iterations, the true relative residual, times, and PETSc's converged
-        reason as ``reason``.
 
-    Raises
-    ------
-    MissingDependencyError
-        Without petsc4py ("run make mpi").
-    InputError
-        On more than one MPI rank (not supported yet), or with released matrices.
-    ConvergenceError
-        When PETSc's KSP stops without converging (the reason is named).
-    """
-    PETSc = _petsc()
-    comm = PETSc.COMM_WORLD
-    if comm.getSize() > 1:
-        raise InputError(f"the PETSc backend runs on one MPI rank so far (got {comm.getSize()}): "
-                         "run it without mpiexec, or with -n 1")
-    if system.A is None:
-        raise InputError("the MAC system's matrices were released: assemble it again for PETSc")
-    t0 = time.perf_counter()
-    K = system.matrix().tocsr()
-    K.sort_indices()
-    b = system.rhs()
-    n_u = int(sum(system.n_u))
-    n = K.shape[0]
+@contextmanager
+def _memory_guard(mcomm, slab, what):
+    """Name the rank that runs out of memory; with several ranks, abort the job."""
+    try:
+        yield
+    except MemoryError:
+        msg = (f"MPI rank {slab.rank} of {slab.size} ran out of memory while {what} (its slab: "
+               f"x-layers {slab.x0}:{slab.x1} of {slab.shape[0]}): run on more ranks, or on nodes "
+               "with more memory per rank")
+        if slab.size == 1:
+            raise RankMemoryError(msg) from None
+        print(f"voxperm: error: {msg}", file=sys.stderr, flush=True)
+        mcomm.Abort(4)
+
+
+@contextmanager
+def _options(PETSc, options):
+    """Set ``options`` and the defaults for one solve; remove what was added afterwards."""
     opts = PETSc.Options()
     mine = _parse(options)
     before = set(opts.getAll())
     for k, v in mine:
         opts.setValue(k, v)
     _set_defaults(PETSc, opts, _amg(PETSc))
-    added = set(opts.getAll()) - before          # removed again after the solve
-    A = PETSc.Mat().createAIJ(size=K.shape, csr=(K.indptr.astype(PETSc.IntType),
-                                                 K.indices.astype(PETSc.IntType), K.data), comm=comm)
-    A.assemble()
-    ksp = PETSc.KSP().create(comm=comm)
-    ksp.setOperators(A)
-    pc = ksp.getPC()
-    pc.setType("fieldsplit")
-    is_u = PETSc.IS().createStride(n_u, 0, 1, comm=comm)
-    is_p = PETSc.IS().createStride(n - n_u, n_u, 1, comm=comm)
-    pc.setFieldSplitIS(("0", is_u), ("1", is_p))
-    ksp.setTolerances(rtol=rtol, atol=0.0, max_it=int(maxiter))
-    ksp.setFromOptions()
-    ksp.setUp()
-    setup = time.perf_counter() - t0
-    bv, xv = A.createVecs()
-    bv.setArray(b)
-    xv.set(0.0)
-    t1 = time.perf_counter()
-    ksp.solve(bv, xv)
-    x = xv.getArray().copy()
-    reason = ksp.getConvergedReason()
-    its = ksp.getIterationNumber()
-    res = float(np.linalg.norm(b - K @ x) / max(np.linalg.norm(b), 1e-300))
+    added = set(opts.getAll()) - before
+    try:
+        yield opts
+    finally:
+        for k in added:
+            opts.delValue(k)
+
+
+def _read_local(image, slab, read_kw, mcomm):
+    """This rank's slab of the image (an array all ranks hold, or a file read by slab);
+    an input error on any rank is raised on all of them."""
+    err = None
+    pore = None
+    with _memory_guard(mcomm, slab, "reading its slab"):
+        try:
+            if isinstance(image, np.ndarray):
+                pore = np.ascontiguousarray(image[slab.x0:slab.x1])
+            else:
+                layout, source = image
+                pore = read_slab(source, layout, slab.x0, slab.x1, **read_kw)
+        except VoxpermError as e:
+            err = (type(e), str(e))
+    errs = mcomm.allgather(err)
+    for e in errs:
+        if e is not None:
+            raise e[0](e[1])
+    return pore
+
+
+def _layout(image, voxel_size, read_kw):
+    """Shape, voxel size and what to read, from an array or a file."""
+    if isinstance(image, np.ndarray) or not isinstance(image, (str, Path)) and hasattr(image, "shape"):
+        pore = check_pore(image)
+        if voxel_size is None:
+            raise ImageError("`voxel_size` is required with an array: pass the voxel edge in metres")
+        return pore.shape, parse_voxel_size(voxel_size), pore, str(type(image).__name__)
+    lay_kw = {k: read_kw.pop(k) for k in ("dataset", "shape", "dtype", "order") if k in read_kw}
+    layout = image_layout(image, voxel_size=voxel_size, **lay_kw)
+    if layout.voxel_size is None:
+        raise ImageError(f"{layout.source} has no voxel size: pass `voxel_size` in metres")
+    return layout.shape, layout.voxel_size, (layout, image), layout.source
+
+
+def petsc_permeability(image, voxel_size=None, axis="z", bc: str = "walls", *,
+                       viscosity: float = 1e-3, fluid: str = "liquid", p_in: float | None = None,
+                       p_out: float | None = None, density: float | None = None,
+                       rtol: float = 1e-6, maxiter: int = 2000, wall: str = "corner",
+                       options: str | None = None, progress: bool = False,
+                       **read_kw) -> PermeabilityResult:
+    """Directional permeability by PETSc on every rank of ``mpiexec`` (or on one process).
+
+    Parameters
+    ----------
+    image : ndarray of bool, or str or Path or file object
+        The image: an array every rank holds (each takes its slab), or an
+        ``.h5`` file (or C-order ``.raw``) of which each rank reads only its slab.
+    voxel_size : float or sequence of 3 float, optional
+        Metres; required for arrays and for files that have none.
+    axis, bc, viscosity, fluid, p_in, p_out, density, rtol, maxiter, wall
+        As for :func:`voxperm.stokes.permeability`.
+    options : str, optional
+        PETSc options for this solve, e.g. ``"-ksp_monitor -fieldsplit_0_pc_type gamg"``;
+        they take precedence over :data:`DEFAULT_OPTIONS` (``PETSC_OPTIONS`` works too).
+    progress : bool
+        A progress bar of the residual on rank 0.
+    **read_kw
+        ``dataset``, ``pore_value``, ``threshold``, ``pore``, and ``shape``,
+        ``dtype``, ``order`` of a ``.raw`` file.
+
+    Returns
+    -------
+    PermeabilityResult
+        ``backend='petsc'``, ``ranks``, ``peak_memory_per_rank_mb``; each axis
+        carries PETSc's converged reason as ``solver_reason``.
+
+    Raises
+    ------
+    MissingDependencyError
+        Without petsc4py ("run make mpi").
+    ImageError
+        For a bad image, or a slab split that leaves a rank fewer than 2 layers.
+    ConvergenceError
+        When PETSc's KSP stops without converging (its reason is named).
+    RankMemoryError
+        When the only rank runs out of memory (with several, the job is aborted
+        after the rank's number is printed).
+    """
+    PETSc = _petsc()
+    comm = PETSc.COMM_WORLD
+    mcomm = comm.tompi4py()
+    shape, vs, what, source = _layout(image, voxel_size, dict(read_kw))
+    read_kw = {k: v for k, v in read_kw.items() if k in ("pore_value", "threshold", "pore")}
+    slab = Slab(comm.getRank(), comm.getSize(), split_layers(shape[0], comm.getSize()), tuple(shape))
+    mu = _check_positive(viscosity, "viscosity", "pass `viscosity` in Pa s, e.g. 1e-3 for water")
+    if bc not in ("walls", "periodic"):
+        raise ImageError(f"unknown boundary condition {bc!r}: use `bc` walls or periodic")
+    if fluid not in ("liquid", "gas"):
+        raise ImageError(f"unknown fluid {fluid!r}: use `fluid` liquid or gas")
+    p_in, p_out, drive, rho = _drive(fluid, p_in, p_out, density)
+    pore = _read_local(what, slab, read_kw, mcomm)
+    n_pore = mcomm.allreduce(int(pore.sum()))
+    n_all = int(np.prod(shape))
+    if n_pore == 0:
+        raise ImageError("image has no pore voxels (all solid): check `pore_value` or `threshold`")
+    if bc == "periodic" and n_pore == n_all:
+        raise ImageError("image has no solid voxels: with `bc` periodic the permeability is "
+                         "infinite; use `bc` walls for an empty box")
+    h_ref = min(vs)
+    spacing = tuple(v / h_ref for v in vs)
+    flow = _Flow(tuple(shape), spacing, h_ref, bc, fluid, mu, rho, drive, p_out)
+    results = {}
+    axes = _axes_list(axis)
+    tensor = np.zeros((3, 3)) if (bc == "periodic" and len(axes) == 3) else None
+    for a in axes:
+        r = _solve_axis(PETSc, comm, mcomm, pore, slab, bc, a, spacing, flow, wall, rtol, maxiter,
+                        options, progress, n_all)
+        results[AXES[a]] = r
+        if tensor is not None:
+            tensor[:, a] = r.tensor_column_m2
+    mems = mcomm.allgather(peak_memory_mb())
+    return PermeabilityResult(shape=tuple(shape), voxel_size_m=tuple(vs), porosity=n_pore / n_all,
+                              bc=bc, axes=results, tensor_m2=None if tensor is None else tensor.tolist(),
+                              peak_memory_mb=float(max(mems)), fluid=fluid, viscosity_pa_s=mu,
+                              p_in_pa=p_in, p_out_pa=p_out, backend="petsc", ranks=slab.size,
+                              peak_memory_per_rank_mb=[float(m) for m in mems])
+
+
+def _solve_axis(PETSc, comm, mcomm, pore, slab, bc, a, spacing, flow, wall, rtol, maxiter,
+                options, progress, n_all):
+    """Connectivity, assembly, solve and measurement of one axis on every rank."""
+    name = AXES[a]
+    periodic = bc == "periodic"
+    t0 = time.perf_counter()
+    with _memory_guard(mcomm, slab, f"finding the connected pore space along {name}"):
+        fluid, pinned = connected_slab(pore, slab, bc, a, mcomm)
+    n_conn = mcomm.allreduce(int(fluid.sum()))
+    if n_conn == 0:
+        return AxisResult(axis=name, k_m2=0.0, k_mD=0.0, percolates=False, connected_porosity=0.0,
+                          seconds=time.perf_counter() - t0,
+                          message=f"image does not percolate along {name}: k = 0")
+    with _memory_guard(mcomm, slab, f"assembling its rows along {name}"):
+        ext, g_lo, _ = ghost_layers(fluid, slab, periodic, mcomm)
+        ext_pin, _, _ = ghost_layers(pinned, slab, periodic, mcomm)
+        num = SlabNumbering(ext, ext_pin, g_lo, slab, bc, a, mcomm)
+        rows = slab_rows(num, spacing, wall=wall)
+    x, info = _ksp_solve(PETSc, comm, mcomm, slab, num, rows, rtol, maxiter, options, progress,
+                         name, t0)
+    planes, sums, thin = _measure(mcomm, num, rows, x, a, spacing)
+    m = flow.measure_sums(planes, sums, a)
+    return flow.axis_result(name, m, info, n_conn / n_all, time.perf_counter() - t0, thin)
+
+
+def _ksp_solve(PETSc, comm, mcomm, slab, num, rows, rtol, maxiter, options, progress, label, t0):
+    """Build the distributed matrix and solve it with FGMRES + fieldsplit Schur."""
+    IT = PETSc.IntType
+    n, N = num.n_local, num.n_global
+    n_u = int(sum(num.n_u_local))
+    with _options(PETSc, options), _memory_guard(mcomm, slab, f"setting up PETSc along {label}"):
+        A = PETSc.Mat().createAIJ(size=((n, N), (n, N)), comm=comm,
+                                  csr=(rows.indptr.astype(IT), rows.indices.astype(IT), rows.data))
+        A.assemble()
+        ksp = PETSc.KSP().create(comm=comm)
+        ksp.setOperators(A)
+        pc = ksp.getPC()
+        pc.setType("fieldsplit")
+        is_u = PETSc.IS().createStride(n_u, num.start, 1, comm=comm)
+        is_p = PETSc.IS().createStride(n - n_u, num.start + n_u, 1, comm=comm)
+        pc.setFieldSplitIS(("0", is_u), ("1", is_p))
+        ksp.setTolerances(rtol=rtol, atol=0.0, max_it=int(maxiter))
+        ksp.setFromOptions()
+        bar = _progress_bar(ksp, progress and slab.rank == 0, label, rtol)
+        ksp.setUp()
+        setup = time.perf_counter() - t0
+        bv, xv = A.createVecs()
+        bv.setArray(rows.rhs)
+        xv.set(0.0)
+        t1 = time.perf_counter()
+        ksp.solve(bv, xv)
+        if bar is not None:
+            bar.close()
+        x = xv.getArray().copy()
+        rv = bv.duplicate()
+        A.mult(xv, rv)
+        rv.aypx(-1.0, bv)
+        res = float(rv.norm() / max(bv.norm(), 1e-300))
+        reason, its = ksp.getConvergedReason(), ksp.getIterationNumber()
+        for obj in (ksp, A, bv, xv, rv, is_u, is_p):
+            obj.destroy()
     name = _reason_name(PETSc, reason)
     info = SolveInfo(iterations=int(its), relative_residual=res, converged=reason > 0 and res <= 10 * rtol,
                      reason=name, setup_seconds=setup, solve_seconds=time.perf_counter() - t1,
-                     dofs=int(n), schur="petsc-selfp")
-    for obj in (ksp, A, bv, xv, is_u, is_p):
-        obj.destroy()
-    for k in added:
-        opts.delValue(k)
+                     dofs=int(N), schur="petsc-selfp")
     if reason <= 0:
-        raise ConvergenceError(f"PETSc KSP stopped without converging{' along ' + label if label else ''}: "
-                               f"{name} after {its} iterations (relative residual {res:.2e}, "
-                               f"target {rtol:.0e}); raise `maxiter` or change the PETSc options", info)
+        raise ConvergenceError(f"PETSc KSP stopped without converging along {label} on "
+                               f"{slab.size} rank(s): {name} after {its} iterations (relative "
+                               f"residual {res:.2e}, target {rtol:.0e}); raise `maxiter` or change "
+                               "the PETSc options", info)
     return x, info
+
+
+def _progress_bar(ksp, show, label, rtol):
+    """A tqdm bar of -log10(residual / initial residual) towards -log10(rtol)."""
+    if not show:
+        return None
+    from tqdm import tqdm
+
+    goal = max(1.0, -np.log10(rtol))
+    bar = tqdm(total=round(goal, 1), desc=f"PETSc {label}", unit="dec", leave=False,
+               bar_format="{desc}: {bar} {n:.1f}/{total:.1f} decades, {postfix}")
+    state = {"r0": None}
+
+    def monitor(_ksp, its, rnorm):
+        if state["r0"] is None:
+            state["r0"] = max(rnorm, 1e-300)
+        bar.n = round(min(goal, max(0.0, -np.log10(max(rnorm, 1e-300) / state["r0"]))), 1)
+        bar.set_postfix_str(f"it {its}", refresh=True)
+
+    ksp.setMonitor(monitor)
+    return bar
+
+
+def _measure(mcomm, num, rows, x, a, spacing):
+    """Plane fluxes along ``a``, the weighted velocity sums and the thin-channel share,
+    added up over the ranks."""
+    from mpi4py import MPI
+
+    cell_volume = float(np.prod(spacing))
+    offs = np.concatenate([[0], np.cumsum(num.n_u_local)])
+    us = [x[offs[d]:offs[d + 1]] for d in range(3)]
+    sums = mcomm.allreduce(np.array([float((us[d] * rows.weights[d]).sum()) for d in range(3)]),
+                           op=MPI.SUM)
+    own = num.owned[a]
+    fid = num.fid[a]
+    exists = fid[own] >= 0
+    u_grid = np.zeros(exists.shape)
+    u_grid[exists] = us[a]
+    g = cell_volume / spacing[a]
+    if a == 0:
+        n_planes = num.slab.shape[0] + (0 if num.periodic else 1)
+        planes = np.zeros(n_planes)
+        planes[num.global_layer0 + own.start:num.global_layer0 + own.stop] = u_grid.sum(axis=(1, 2)) * g
+    else:
+        other = tuple(e for e in range(3) if e != a)
+        planes = u_grid.sum(axis=other) * g
+    planes = mcomm.allreduce(planes, op=MPI.SUM)
+    thin = np.zeros(fid.shape, dtype=bool)
+    for e in range(3):
+        if e != a:
+            thin |= (_shift(fid, e, -1, num.periodic, -1) < 0) & (_shift(fid, e, 1, num.periodic, -1) < 0)
+    w = np.abs(us[a])
+    tot = mcomm.allreduce(np.array([w[thin[own][exists]].sum(), w.sum()]), op=MPI.SUM)
+    return planes, list(sums), float(tot[0] / tot[1]) if tot[1] > 0 else 0.0
 
 
 def _parse(options):
