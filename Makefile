@@ -7,7 +7,7 @@ TSTAMP := $(VENV)/.installed-test
 DSTAMP := $(VENV)/.installed-docs
 LSTAMP := $(VENV)/.installed-lint
 
-.PHONY: demo test test-all bench docs lint mpi clean
+.PHONY: demo test test-all test-mpi bench bench-mpi docs lint mpi clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -41,6 +41,10 @@ test: $(TSTAMP)
 ## test-all: also the slow cases
 test-all: $(TSTAMP)
 	$(BIN)/python -m pytest -q -m ""
+
+## test-mpi: the PETSc backend under mpiexec on 1, 2 and 3 ranks (after make mpi)
+test-mpi: $(TSTAMP) $(MSTAMP)
+	$(BIN)/python -m pytest -q -m mpi tests/test_mpi.py
 
 ## docs: build the documentation into site/ (MkDocs; any warning fails the build)
 docs: $(DSTAMP)

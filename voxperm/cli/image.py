@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
-from ..errors import InputError
+from ..errors import InputError, VoxpermError
 from ..io import write_json
 from ..io.packing import is_packing_file
+from ..io.slabs import SLAB_FORMATS
 from ..units import MILLIDARCY_M2
 from ._common import add_read_options, axes_of, read
 
@@ -48,6 +50,12 @@ def register(sub) -> None:
                    help="reuse the axes already solved in --json OUT (written after every axis)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=_cmd_solve)
+
+    c = sub.add_parser("convert", help="write an image as voxperm HDF5 (readable by slabs for MPI)")
+    c.add_argument("image", help=".h5/.hdf5, .npy/.npz, .tif/.tiff (or folder of slices), .raw")
+    c.add_argument("out", help="the .h5 file to write")
+    add_read_options(c)
+    c.set_defaults(func=_cmd_convert)
 
     i = sub.add_parser("info", help="shape, voxel size, porosity and percolation per axis")
     i.add_argument("image")
@@ -92,6 +100,8 @@ def _print_table(res, im, out):
 def _cmd_solve(args):
     from ..stokes.axes import solve_axes
 
+    if args.backend == "petsc" and not is_packing_file(args.image):
+        return _cmd_solve_petsc(args)
     im = read(args)
     kw = dict(bc=args.bc, viscosity=args.viscosity, fluid=args.fluid,
               p_in=args.p_in, p_out=args.p_out, density=args.density, rtol=args.rtol,
@@ -110,6 +120,78 @@ def _cmd_solve(args):
 
         for p in write_fields(args.fields, im.pore, im.voxel_size, fields, im.origin):
             print(f"fields written to {p}")
+    return 0
+
+
+def _cmd_solve_petsc(args):
+    """``solve --backend petsc``: every rank reads its slab; rank 0 prints and writes."""
+    from types import SimpleNamespace
+
+    from ..stokes.petsc import petsc_permeability
+
+    if args.refine and args.refine > 1:
+        raise InputError("--refine runs on the serial backend only: drop --refine, or solve the "
+                         "refined images one by one with --backend petsc")
+    if args.fields:
+        raise InputError("--fields is not gathered from the PETSc ranks: use --backend serial to "
+                         "write fields")
+    if args.resume and not args.json:
+        raise InputError("--resume needs --json OUT (the checkpoint of finished axes)")
+    pv = args.pore_value
+    if pv is not None and float(pv).is_integer():
+        pv = int(pv)
+    read_kw = {k: v for k, v in dict(dataset=args.dataset, pore_value=pv, threshold=args.threshold,
+                                     pore=args.pore, shape=args.shape, dtype=args.dtype,
+                                     order=args.order).items() if v is not None}
+    image, vs = args.image, args.voxel_size
+    ext = Path(image).suffix.lower()
+    by_slabs = ext in SLAB_FORMATS and not (ext == ".raw" and args.order != "C")
+    if not by_slabs and _mpi_size() == 1:
+        im = read(args)                  # one rank: any format, read whole
+        image, vs, read_kw = im.pore, im.voxel_size, {}
+    try:
+        res = petsc_permeability(image, voxel_size=vs,
+                                 axis=axes_of(args.axis), bc=args.bc, viscosity=args.viscosity,
+                                 fluid=args.fluid, p_in=args.p_in, p_out=args.p_out,
+                                 density=args.density, rtol=args.rtol, maxiter=args.maxiter,
+                                 wall=args.wall, options=args.petsc_options,
+                                 progress=not args.quiet, checkpoint=args.json,
+                                 resume=args.resume, log=print, **read_kw)
+    except VoxpermError as e:
+        if _mpi_rank() > 0:          # every rank meets the same error: rank 0 says it
+            return e.exit_code
+        raise
+    if _mpi_rank() == 0:
+        _print_table(res, SimpleNamespace(source=args.image), sys.stdout)
+        if res.ranks > 1:
+            print("peak memory per rank " + ", ".join(f"{m:.0f}" for m in res.peak_memory_per_rank_mb)
+                  + f" MB ({res.ranks} ranks)")
+    return 0
+
+
+def _mpi_rank() -> int:
+    try:
+        from mpi4py import MPI
+    except ImportError:
+        return 0
+    return MPI.COMM_WORLD.Get_rank()
+
+
+def _mpi_size() -> int:
+    try:
+        from mpi4py import MPI
+    except ImportError:
+        return 1
+    return MPI.COMM_WORLD.Get_size()
+
+
+def _cmd_convert(args):
+    from ..io import write_image
+
+    im = read(args)
+    out = write_image(args.out, im.pore, im.voxel_size, im.origin)
+    print(f"wrote {out}: {'x'.join(map(str, im.shape))} voxels, porosity {im.porosity:.5f} "
+          "(HDF5, one chunk per x-layer: readable by slabs)")
     return 0
 
 

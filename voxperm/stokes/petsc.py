@@ -34,16 +34,17 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, MissingDependencyError, VoxpermError
-from ..io.images import ImageError, check_pore, parse_voxel_size
+from ..io.images import ImageError, check_pore, parse_voxel_size, write_json
 from ..io.slabs import image_layout, read_slab, split_layers
 from ..porespace import AXES
-from ..units import MILLIDARCY_M2, peak_memory_mb
+from ..units import peak_memory_mb
+from .axes import _FINGERPRINT_KEYS, _as_dict, _checkpointed, permeability_tensor
 from .mac import _shift
 from .permeability import AxisResult, PermeabilityResult, _axes_list, _check_positive, _drive, _Flow
 from .slabs import Slab, SlabNumbering, connected_slab, ghost_layers, slab_rows
 from .solver import ConvergenceError, SolveInfo
 
-__all__ = ["petsc_available", "petsc_permeability", "DEFAULT_OPTIONS", "RankMemoryError"]
+__all__ = ["petsc_available", "petsc_permeability", "slab_fingerprint", "DEFAULT_OPTIONS", "RankMemoryError"]
 
 DEFAULT_OPTIONS = {
     "ksp_type": "fgmres",
@@ -111,7 +112,9 @@ def _memory_guard(mcomm, slab, what):
     """Name the rank that runs out of memory; with several ranks, abort the job."""
     try:
         yield
-    except MemoryError:
+    except Exception as e:   # noqa: BLE001 - MemoryError, or PETSc's "out of memory" (error 55)
+        if not (isinstance(e, MemoryError) or getattr(e, "ierr", None) == 55):
+            raise
         msg = (f"MPI rank {slab.rank} of {slab.size} ran out of memory while {what} (its slab: "
                f"x-layers {slab.x0}:{slab.x1} of {slab.shape[0]}): run on more ranks, or on nodes "
                "with more memory per rank")
@@ -178,6 +181,7 @@ def petsc_permeability(image, voxel_size=None, axis="z", bc: str = "walls", *,
                        p_out: float | None = None, density: float | None = None,
                        rtol: float = 1e-6, maxiter: int = 2000, wall: str = "corner",
                        options: str | None = None, progress: bool = False,
+                       checkpoint=None, resume: bool = False, log=None,
                        **read_kw) -> PermeabilityResult:
     """Directional permeability by PETSc on every rank of ``mpiexec`` (or on one process).
 
@@ -195,6 +199,14 @@ def petsc_permeability(image, voxel_size=None, axis="z", bc: str = "walls", *,
         they take precedence over :data:`DEFAULT_OPTIONS` (``PETSC_OPTIONS`` works too).
     progress : bool
         A progress bar of the residual on rank 0.
+    checkpoint : str or Path, optional
+        JSON file that rank 0 writes after every axis (the schema of
+        :meth:`PermeabilityResult.to_dict` plus ``source`` and ``fingerprint``).
+    resume : bool
+        Reuse the axes ``checkpoint`` holds when it was made from the same image
+        and settings (a fingerprint of every x-layer, whatever the rank count).
+    log : callable, optional
+        Called on rank 0 with a line of text when axes are reused.
     **read_kw
         ``dataset``, ``pore_value``, ``threshold``, ``pore``, and ``shape``,
         ``dtype``, ``order`` of a ``.raw`` file.
@@ -240,21 +252,63 @@ def petsc_permeability(image, voxel_size=None, axis="z", bc: str = "walls", *,
     h_ref = min(vs)
     spacing = tuple(v / h_ref for v in vs)
     flow = _Flow(tuple(shape), spacing, h_ref, bc, fluid, mu, rho, drive, p_out)
+    axes = [AXES[a] for a in _axes_list(axis)]
+    settings = dict(bc=bc, fluid=fluid, p_in=p_in, p_out=p_out, viscosity=mu, density=density,
+                    rtol=rtol, schur=None, wall=wall, backend="petsc")
+    fp = slab_fingerprint(pore, mcomm, shape, vs, settings) if checkpoint is not None else None
+    done = _checkpointed(checkpoint, fp, axes) if resume and checkpoint and Path(checkpoint).exists() else {}
+    if done and log is not None and slab.rank == 0:
+        log(f"resuming: axes {', '.join(done)} already solved in {checkpoint}")
+
+    def result(axes_now):
+        mems = mcomm.allgather(peak_memory_mb())
+        res = PermeabilityResult(shape=tuple(shape), voxel_size_m=tuple(vs), porosity=n_pore / n_all,
+                                 bc=bc, axes=axes_now, peak_memory_mb=float(max(mems)), fluid=fluid,
+                                 viscosity_pa_s=mu, p_in_pa=p_in, p_out_pa=p_out, backend="petsc",
+                                 ranks=slab.size, peak_memory_per_rank_mb=[float(m) for m in mems])
+        res.tensor_m2 = permeability_tensor(res, list(axes_now))
+        if checkpoint is not None and slab.rank == 0:
+            write_json(checkpoint, _as_dict(res, list(axes_now), str(source), fp))
+        return res
+
     results = {}
-    axes = _axes_list(axis)
-    tensor = np.zeros((3, 3)) if (bc == "periodic" and len(axes) == 3) else None
-    for a in axes:
-        r = _solve_axis(PETSc, comm, mcomm, pore, slab, bc, a, spacing, flow, wall, rtol, maxiter,
-                        options, progress, n_all)
-        results[AXES[a]] = r
-        if tensor is not None:
-            tensor[:, a] = r.tensor_column_m2
-    mems = mcomm.allgather(peak_memory_mb())
-    return PermeabilityResult(shape=tuple(shape), voxel_size_m=tuple(vs), porosity=n_pore / n_all,
-                              bc=bc, axes=results, tensor_m2=None if tensor is None else tensor.tolist(),
-                              peak_memory_mb=float(max(mems)), fluid=fluid, viscosity_pa_s=mu,
-                              p_in_pa=p_in, p_out_pa=p_out, backend="petsc", ranks=slab.size,
-                              peak_memory_per_rank_mb=[float(m) for m in mems])
+    for name in axes:
+        results[name] = done.get(name) or _solve_axis(PETSc, comm, mcomm, pore, slab, bc, AXES.index(name),
+                                                      spacing, flow, wall, rtol, maxiter, options,
+                                                      progress, n_all)
+        res = result(dict(results))
+    return res
+
+
+def slab_fingerprint(pore, mcomm, shape, voxel_size, settings) -> str:
+    """A fingerprint of the whole image and the settings, from every rank's layers.
+
+    Each x-layer is hashed on the rank that holds it; the digests, in layer
+    order, are hashed again, so the fingerprint does not depend on the number
+    of ranks.
+
+    Parameters
+    ----------
+    pore : ndarray of bool
+        This rank's slab.
+    mcomm : mpi4py.MPI.Comm
+    shape : tuple of int
+    voxel_size : sequence of 3 float
+    settings : dict
+        The settings that change k (as :func:`voxperm.stokes.axes.fingerprint`).
+
+    Returns
+    -------
+    str
+        16 hex digits.
+    """
+    import hashlib
+
+    mine = b"".join(hashlib.sha256(np.packbits(layer).tobytes()).digest() for layer in pore)
+    h = hashlib.sha256(b"".join(mcomm.allgather(mine)))
+    h.update(repr((tuple(shape), tuple(float(v) for v in voxel_size),
+                   tuple(settings.get(k) for k in _FINGERPRINT_KEYS))).encode())
+    return h.hexdigest()[:16]
 
 
 def _solve_axis(PETSc, comm, mcomm, pore, slab, bc, a, spacing, flow, wall, rtol, maxiter,
