@@ -198,3 +198,20 @@ def test_a_rank_that_runs_out_of_memory_is_named(tmp_path):
     r = mpiexec(2, sys.executable, "-c", code, timeout=300)
     assert r.returncode != 0
     assert "MPI rank 1 of 2 ran out of memory while" in r.stderr, r.stderr[-3000:]
+
+
+def test_a_study_solve_task_runs_as_an_mpi_job_with_the_serial_k(tmp_path):
+    """``[study] backend = "petsc"``: each (stage, axis) solve is an MPI job of
+    ``mpi_ranks`` ranks; its JSON is the serial task's, with k within the solver tolerance."""
+    from voxperm.study.run import task_solve
+
+    base = dict(rtol=1e-7, viscosity=1e-3)
+    s = json.loads(Path(task_solve(str(SAMPLE), "y", str(tmp_path / "s.json"), base)).read_text())
+    launcher = "mpiexec --allow-run-as-root --oversubscribe -n {ranks}"
+    p = json.loads(Path(task_solve(str(SAMPLE), "y", str(tmp_path / "p.json"),
+                                   dict(base, backend="petsc", mpi_ranks=2, mpi_launcher=launcher))).read_text())
+    assert p["backend"] == "petsc" and p["ranks"] == 2 and p["image"] == str(SAMPLE)
+    assert p["axes"]["y"]["k_m2"] == pytest.approx(s["axes"]["y"]["k_m2"], rel=1e-5)
+    with pytest.raises(Exception, match="on 2 ranks failed"):
+        task_solve(str(ROOT / "data" / "berea_64.npz"), "y", str(tmp_path / "bad.json"),
+                   dict(base, backend="petsc", mpi_ranks=2, mpi_launcher=launcher))

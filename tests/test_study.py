@@ -144,6 +144,35 @@ def test_bad_study_config(tmp_path, capsys):
     bad.write_text('[study.notes]\nshapes = 3\n')
     assert main(["study", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "[study.notes] must be a table of strings" in capsys.readouterr().err
+    bad.write_text('[study]\nbackend = "gpu"\n')
+    assert main(["study", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert 'backend must be "serial" or "petsc"' in capsys.readouterr().err
+    bad.write_text('[study]\nbackend = "petsc"\nmpi_ranks = 0\n')
+    assert main(["study", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "mpi_ranks must be a whole number >= 1" in capsys.readouterr().err
+
+
+def test_a_petsc_study_sends_each_solve_as_an_mpi_job(tmp_path, monkeypatch):
+    """The solve tasks of a study with ``backend = "petsc"`` carry the rank count and the
+    launcher to :func:`voxperm.stokes.mpi_job.run_mpi_solve` (run for real in test_mpi.py)."""
+    from voxperm.study import run as study_run
+
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(HOMOGENEOUS.read_text().replace("[study]", '[study]\nbackend = "petsc"\nmpi_ranks = 4\n'
+                                          'mpi_launcher = "srun -n {ranks}"', 1))
+    c = load_study(cfg)
+    assert (c.backend, c.mpi_ranks, c.mpi_launcher) == ("petsc", 4, "srun -n {ranks}")
+    seen = {}
+
+    def fake(image, axis, ranks, launcher, **kw):
+        seen.update(image=image, axis=axis, ranks=ranks, launcher=launcher, kw=kw)
+        return {"axes": {axis: {"k_m2": 1.0}}}
+
+    monkeypatch.setattr("voxperm.stokes.mpi_job.run_mpi_solve", fake)
+    params = dict(rtol=1e-6, viscosity=1e-3, backend="petsc", mpi_ranks=c.mpi_ranks,
+                  mpi_launcher=c.mpi_launcher)
+    study_run.task_solve(str(ROOT / "data" / "sample_spheres.h5"), "z", str(tmp_path / "z.json"), params)
+    assert seen["ranks"] == 4 and seen["launcher"] == "srun -n {ranks}" and "backend" not in seen["kw"]
 
 
 SHENHU = ROOT / "examples" / "paper_shenhu.toml"

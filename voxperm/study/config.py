@@ -18,6 +18,9 @@ A study TOML is a ``voxperm pack`` config (seed, n_particles, [box],
     youngs_modulus = 7e10         # compaction stiffness (kn = pi E r)
     gravity_ramp = true           # raise gravity with the stiffness before loading
     max_steps_per_stage = 400000
+    backend = "serial"            # or "petsc": each solve an MPI job of mpi_ranks ranks
+    mpi_ranks = 2
+    mpi_launcher = "mpiexec -n {ranks}"   # e.g. "srun -n {ranks}" in a Slurm allocation
 
     [quick]                       # overrides for --quick (CI-sized runs)
     n_particles = 400
@@ -66,6 +69,12 @@ class StudyConfig:
         Compaction settings (:class:`~voxperm.dem.compaction.CompactionConfig`).
     solve_threads : int
         numba threads of each solve task.
+    backend : {'serial', 'petsc'}
+        The solver of each solve; ``'petsc'`` runs each as an MPI job.
+    mpi_ranks : int
+        Ranks of each MPI job (``backend='petsc'``).
+    mpi_launcher : str
+        The command that starts an MPI job, ``{ranks}`` filled in.
     source : str
         The config file.
     notes : dict
@@ -88,6 +97,9 @@ class StudyConfig:
     gravity_ramp: bool = True
     max_steps_per_stage: int = 400_000
     solve_threads: int = 1
+    backend: str = "serial"
+    mpi_ranks: int = 1
+    mpi_launcher: str = "mpiexec -n {ranks}"
     source: str = ""
     notes: dict = field(default_factory=dict)
 
@@ -198,6 +210,11 @@ def load_study(path, quick: bool = False) -> StudyConfig:
     for k in ("pnm", "gravity_ramp"):
         if k in study and not isinstance(study[k], bool):
             raise ConfigError(f"{p}: [study] {k} must be true or false, got {study[k]!r}")
+    if study.get("backend", "serial") not in ("serial", "petsc"):
+        raise ConfigError(f"{p}: [study] backend must be \"serial\" or \"petsc\", got {study['backend']!r}")
+    r = study.get("mpi_ranks", 1)
+    if isinstance(r, bool) or not isinstance(r, int) or r < 1:
+        raise ConfigError(f"{p}: [study] mpi_ranks must be a whole number >= 1, got {r!r}")
     kw.update(study)
     if kw.get("voxel_size") is not None and "voxels_per_diameter" not in study:
         kw["voxels_per_diameter"] = None

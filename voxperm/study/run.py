@@ -85,7 +85,9 @@ def task_solve(image, axis, out, params: dict, threads: int = 1, pnm: bool = Fal
     out : str
         JSON file to write.
     params : dict
-        Keyword arguments of :func:`voxperm.stokes.permeability`.
+        Keyword arguments of :func:`voxperm.stokes.permeability`; with
+        ``backend='petsc'`` the solve is an MPI job of ``mpi_ranks`` ranks started
+        by ``mpi_launcher`` (:func:`voxperm.stokes.mpi_job.run_mpi_solve`).
     threads : int
         numba threads of the solve (1 in Dask workers, so results do not depend
         on the scheduling).
@@ -105,16 +107,28 @@ def task_solve(image, axis, out, params: dict, threads: int = 1, pnm: bool = Fal
     from ..io import read_image
     from ..stokes import permeability
 
-    im = read_image(image)
-    old = numba.get_num_threads()
-    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-    try:
+    params = dict(params)
+    mpi = {k: params.pop(k) for k in ("mpi_ranks", "mpi_launcher") if k in params}
+    if params.get("backend") == "petsc":        # one MPI job per solve
+        from ..stokes.mpi_job import run_mpi_solve
+
+        params.pop("backend")
         t = time.perf_counter()
-        res = permeability(im.pore, im.voxel_size, axis=axis, **params)
-        d = res.to_dict()
+        d = run_mpi_solve(image, axis, ranks=mpi.get("mpi_ranks", 1),
+                          launcher=mpi.get("mpi_launcher", "mpiexec -n {ranks}"), **params)
         d["wall_seconds"] = time.perf_counter() - t
-    finally:
-        numba.set_num_threads(old)
+        im = read_image(image) if pnm else None
+    else:
+        im = read_image(image)
+        old = numba.get_num_threads()
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+        try:
+            t = time.perf_counter()
+            res = permeability(im.pore, im.voxel_size, axis=axis, **params)
+            d = res.to_dict()
+            d["wall_seconds"] = time.perf_counter() - t
+        finally:
+            numba.set_num_threads(old)
     if pnm:
         from ..pnm import pnm_permeability
         d["pnm"] = pnm_permeability(im.pore, im.voxel_size, axis,
@@ -393,6 +407,8 @@ def _jobs(out, cfg, stages_path, n_stages):
     img_params = dict(cube=cfg.cube, margin=cfg.margin, voxel_size=cfg.voxel_size,
                       voxels_per_diameter=cfg.voxels_per_diameter, draw=cfg.draw)
     solve_params = dict(rtol=cfg.rtol, viscosity=cfg.viscosity)
+    if cfg.backend == "petsc":
+        solve_params.update(backend="petsc", mpi_ranks=cfg.mpi_ranks, mpi_launcher=cfg.mpi_launcher)
     centres = material_centres(stages_path, n_stages, cfg.cube)
     jobs = []
     for i in range(n_stages):
