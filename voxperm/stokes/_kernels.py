@@ -378,3 +378,43 @@ def touch_pages(buf, start, stop, step):
     """
     for i in range(start, stop, step):
         buf[i] = 0
+
+
+@nb.njit(cache=True)
+def table_to_csr(cols, vals, out_indptr, row0):
+    """Rows of a per-row table (column -1 = none) into CSR, each row sorted by column with
+    repeated columns summed (the serial assembly's sparse sum does the same).
+
+    Writes ``out_indptr[row0 + 1 : row0 + n + 1]`` as counts; returns ``(indices, data)``
+    of the ``n`` rows (int64 columns).
+    """
+    n, w = cols.shape
+    idx = np.empty(n * w, np.int64)
+    dat = np.empty(n * w, vals.dtype)
+    p = 0
+    rc = np.empty(w, np.int64)
+    rv = np.empty(w, vals.dtype)
+    for i in range(n):
+        m = 0
+        for k in range(w):
+            c = cols[i, k]
+            if c < 0:
+                continue
+            q = m                          # insertion into the sorted row
+            while q > 0 and rc[q - 1] > c:
+                rc[q] = rc[q - 1]
+                rv[q] = rv[q - 1]
+                q -= 1
+            rc[q] = c
+            rv[q] = vals[i, k]
+            m += 1
+        start = p
+        for k in range(m):
+            if p > start and idx[p - 1] == rc[k]:
+                dat[p - 1] += rv[k]
+            else:
+                idx[p] = rc[k]
+                dat[p] = rv[k]
+                p += 1
+        out_indptr[row0 + i + 1] = p - start
+    return idx[:p].copy(), dat[:p].copy()

@@ -6,7 +6,7 @@ of x-layers, one per rank (:mod:`voxperm.stokes.slabs`): each rank reads only
 its slab from the file, the connected pore space is found across the ranks,
 and each rank assembles its rows of the serial backend's MAC system (same
 stencil and boundary rules; unknowns numbered rank by rank) into one
-distributed PETSc AIJ matrix.  It is solved by FGMRES with a
+distributed PETSc AIJ matrix.  It is solved by GMRES (restart 30) with a
 ``PCFIELDSPLIT`` Schur preconditioner:
 
 * upper block-triangular factorisation, velocity block by algebraic multigrid
@@ -14,7 +14,9 @@ distributed PETSc AIJ matrix.  It is solved by FGMRES with a
 * the Schur complement approximated by ``selfp``, ``-G^T diag(A)^{-1} G``
   (the SIMPLE-type approximation), itself by algebraic multigrid.
 
-FGMRES is right-preconditioned, so its residual is the true one; the true
+GMRES is right-preconditioned, so its residual is the true one (the
+preconditioner is fixed: one AMG V-cycle per block; make the inner solves
+iterative only together with ``-ksp_type fgmres``); the true
 relative residual is also recomputed after the solve.  Every PETSc option can
 be changed: ``options`` (a string such as ``"-ksp_monitor -fieldsplit_0_pc_type
 gamg"``) or the ``PETSC_OPTIONS`` environment variable, which PETSc reads
@@ -47,8 +49,9 @@ from .solver import ConvergenceError, SolveInfo
 __all__ = ["petsc_available", "petsc_permeability", "slab_fingerprint", "DEFAULT_OPTIONS", "RankMemoryError"]
 
 DEFAULT_OPTIONS = {
-    "ksp_type": "fgmres",
-    "ksp_gmres_restart": "100",
+    "ksp_type": "gmres",
+    "ksp_pc_side": "right",
+    "ksp_gmres_restart": "30",
     "pc_type": "fieldsplit",
     "pc_fieldsplit_type": "schur",
     "pc_fieldsplit_schur_fact_type": "upper",
@@ -94,8 +97,19 @@ def _amg(PETSc) -> str:
         return "gamg"
 
 
+HYPRE_OPTIONS = {"coarsen_type": "PMIS", "interp_type": "ext+i", "agg_nl": "1"}
+"""BoomerAMG settings of both blocks where PETSc has hypre: PMIS coarsening with
+extended+i interpolation and one level of aggressive coarsening, the settings
+hypre's manual suggests for 3D problems (lower operator complexity).  Measured on
+the 96³ dense pack on 2 ranks (rtol 1e-6): 27 iterations and 8.4 s against 46
+and 26 s with BoomerAMG's defaults, and 12 % less memory."""
+
+
 def _set_defaults(PETSc, opts, amg):
     defaults = dict(DEFAULT_OPTIONS, fieldsplit_0_pc_type=amg, fieldsplit_1_pc_type=amg)
+    if amg == "hypre":
+        for blk in ("0", "1"):
+            defaults.update({f"fieldsplit_{blk}_pc_hypre_boomeramg_{k}": v for k, v in HYPRE_OPTIONS.items()})
     for k, v in defaults.items():
         if not opts.hasName(k):
             opts.setValue(k, v)

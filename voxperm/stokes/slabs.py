@@ -345,7 +345,9 @@ def slab_rows(num: SlabNumbering, spacing, wall: str = "corner", p_in: float = 1
     g = V / h
     periodic, axis = num.periodic, num.axis
     nx = num.slab.shape[0]
-    tables, rhs, weights = [], [], []
+    rhs, weights = [], []
+    indptr = np.zeros(num.n_local + 1, dtype=np.int64)
+    parts, row0 = [], 0
     for d in range(3):
         coords = num.owned_coords(d)
         nu = len(coords[0])
@@ -359,7 +361,10 @@ def slab_rows(num: SlabNumbering, spacing, wall: str = "corner", p_in: float = 1
         cols, vals = viscous_table(num.fid[d], num.lo[d], num.hi[d], coords, w, c, d,
                                    None if periodic else axis, periodic, wall)
         gcols, gvals = gradient_table(num.pid, coords, g[d], d, periodic)
-        tables.append((np.concatenate([cols, gcols], axis=1), np.concatenate([vals, gvals], axis=1)))
+        parts.append(_csr_rows(np.concatenate([cols, gcols], axis=1),
+                               np.concatenate([vals, gvals], axis=1), indptr, row0, num.n_global))
+        del cols, vals, gcols, gvals
+        row0 += nu
         b = np.zeros(nu)
         if periodic and d == axis:
             b[:] = V * w
@@ -368,13 +373,23 @@ def slab_rows(num: SlabNumbering, spacing, wall: str = "corner", p_in: float = 1
             b[last] -= g[d] * p_out
         rhs.append(b)
         weights.append(w)
-    tables.append(_continuity_table(num, g))
+    parts.append(_csr_rows(*_continuity_table(num, g), indptr, row0, num.n_global))
     rhs.append(np.zeros(num.n_p_local))
-    cols = np.concatenate([np.pad(t[0], ((0, 0), (0, 9 - t[0].shape[1])), constant_values=-1)
-                           for t in tables])
-    vals = np.concatenate([np.pad(t[1], ((0, 0), (0, 9 - t[1].shape[1]))) for t in tables])
-    indptr, indices, data = _sorted_csr(cols, vals, num.n_global)
+    np.cumsum(indptr, out=indptr)
+    indices = np.concatenate([p[0] for p in parts])
+    data = np.concatenate([p[1] for p in parts])
     return SlabRows(indptr, indices, data, np.concatenate(rhs), weights)
+
+
+def _csr_rows(cols, vals, indptr, row0, n_cols):
+    """CSR columns and values of a row table (rows sorted, repeats summed: PETSc would
+    overwrite a repeated column, the serial assembly's sparse sum adds it)."""
+    if n_cols >= 2**31 - 1:
+        raise InputError(f"{n_cols} unknowns: more than this PETSc's 32-bit indices hold; use a "
+                         "PETSc configured --with-64-bit-indices")
+    from ._kernels import table_to_csr
+
+    return table_to_csr(cols, vals, indptr, row0)
 
 
 def _continuity_table(num, g):
@@ -397,19 +412,3 @@ def _continuity_table(num, g):
         cols[:, 2 * d + 1] = fid[tuple(hi_c)]
         vals[:, 2 * d + 1] = -g[d]
     return cols, vals
-
-
-def _sorted_csr(cols, vals, n_cols):
-    """CSR of per-row tables (column -1 = none): rows sorted by column, repeated columns
-    summed (as the serial assembly's sparse sum does; PETSc would overwrite them)."""
-    import scipy.sparse as sp
-
-    if n_cols >= 2**31 - 1:
-        raise InputError(f"{n_cols} unknowns: more than this PETSc's 32-bit indices hold; use a "
-                         "PETSc configured --with-64-bit-indices")
-    ok = cols >= 0
-    rows = np.repeat(np.arange(cols.shape[0]), ok.sum(axis=1))
-    m = sp.coo_matrix((vals[ok], (rows, cols[ok])), shape=(cols.shape[0], n_cols)).tocsr()
-    m.sum_duplicates()
-    m.sort_indices()
-    return m.indptr, m.indices, m.data
