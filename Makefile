@@ -46,6 +46,10 @@ test-all: $(TSTAMP)
 test-mpi: $(TSTAMP) $(MSTAMP)
 	$(BIN)/python -m pytest -q -m mpi tests/test_mpi.py
 
+## bench-mpi: the PETSc backend on 1 and 2 ranks, the largest image on 2, the 1024³ projection
+bench-mpi: $(STAMP) $(MSTAMP)
+	$(BIN)/python benchmarks/solve_mpi.py --sizes 128,192 --largest 232 --json benchmarks/results/solve_mpi.json
+
 ## docs: build the documentation into site/ (MkDocs; any warning fails the build)
 docs: $(DSTAMP)
 	$(BIN)/mkdocs build --strict --quiet

@@ -10,15 +10,24 @@ peak resident memory of each rank, and bytes per voxel per rank (the largest
 rank's peak over its voxels).  With one thread per rank (``OMP_NUM_THREADS=1``)
 one rank uses one core and two ranks both cores of this machine.
 
-The projection is written out as a model (see docs/performance.md):
+The projection is written out as a model (its table is in docs/benchmarks.md):
 
-* memory: ``M_rank = m0 + b * V / N`` with ``V`` the voxels, ``N`` the ranks,
-  ``b`` the measured bytes per voxel of the largest run (slope of peak memory
-  against voxels per rank) and ``m0`` the intercept (Python, PETSc, MPI);
-* time: ``T = t_v * (V / N) * (it(V) / it_meas)``: work per voxel per rank times
-  the iteration growth, with ``it(V) = it_meas * (V / V_meas)^g`` and ``g`` the
-  exponent fitted to the measured iterations against voxels (weak scaling with
-  no communication cost added, so a lower bound on a real cluster).
+* memory per rank: ``M = m0 + b * t * n^2`` for an ``n^3`` image cut in slabs of
+  ``t`` x-layers (``n / t`` ranks), with ``b`` the bytes per voxel and ``m0`` the
+  fixed cost of a rank (Python, PETSc, MPI): the slope and intercept of the
+  measured peak memory per rank against voxels per rank;
+* iterations: constant in image size and rank count where the measurements
+  say so (the fitted exponent of iterations against voxels is printed);
+* time per solve: ``T = t_v * t * n^2 / E``, ``t_v`` the measured seconds per voxel
+  on one rank of the largest one-rank run, ``E`` the measured parallel efficiency
+  of 2 ranks on this machine (communication beyond that is not modelled);
+* nodes: ranks per node = the cores of a node (64) or fewer where its memory
+  (80 % of 256 GB usable) does not hold that many ranks.
+
+Slabs need at least 2 layers per rank, so ``n / 2`` ranks at most: the model
+shows where that limit bites.
+
+    .venv/bin/python benchmarks/solve_mpi.py [--sizes 128,192] [--largest 232] [--json out.json]
 
     .venv/bin/python benchmarks/solve_mpi.py [--sizes 128,192] [--ranks 1,2] [--json out.json]
 """
@@ -63,42 +72,39 @@ def run(n, ranks, path):
     return r, ""
 
 
-def project(rows):
+def project(rows, node_cores=64, node_gb=256):
     """The memory and time model of the module docstring, fitted to ``rows``."""
-    one = [r for r in rows if r["ranks"] == max(x["ranks"] for x in rows)]
-    vpr = np.array([r["voxels"] / r["ranks"] for r in one], float)
-    mem = np.array([max(r["mem_mb"]) for r in one], float) * 2**20
-    if len(one) >= 2:
-        b, m0 = np.polyfit(vpr, mem, 1)
-    else:
-        b, m0 = mem[0] / vpr[0], 0.0
-    its = {r["voxels"]: r["iterations"] for r in rows if r["ranks"] == 1} or {r["voxels"]: r["iterations"] for r in one}
-    v = np.array(sorted(its), float)
-    g = float(np.polyfit(np.log(v), np.log([its[k] for k in sorted(its)]), 1)[0]) if len(v) >= 2 else 0.0
+    pts = [(r["voxels"] / r["ranks"], max(r["mem_mb"]) * 2**20) for r in rows]
+    vpr, mem = np.array(pts).T
+    b, m0 = np.polyfit(vpr, mem, 1) if len(set(vpr)) >= 2 else (mem[0] / vpr[0], 0.0)
+    one = [r for r in rows if r["ranks"] == 1]
+    its = sorted((r["voxels"], r["iterations"]) for r in one)
+    g = float(np.polyfit(np.log([v for v, _ in its]), np.log([i for _, i in its]), 1)[0]) if len(its) >= 2 else 0.0
     ref = max(one, key=lambda r: r["voxels"])
-    t_v = ref["total_s"] / (ref["voxels"] / ref["ranks"])
+    t_v = ref["total_s"] / ref["voxels"]
+    pair = [(r1, r2) for r1 in one for r2 in rows if r2["ranks"] == 2 and r2["n"] == r1["n"]]
+    eff = float(np.mean([r1["total_s"] / (2 * r2["total_s"]) for r1, r2 in pair])) if pair else 1.0
+    usable = 0.8 * node_gb * 2**30
     out = []
-    for n_img in (1024, 2048):
-        V = float(n_img) ** 3
-        for mem_gb in (64, 128):
-            usable = 0.8 * mem_gb * 2**30              # leave 20 % of a node to the system
-            ranks_per_node = 32
-            per_rank = usable / ranks_per_node
-            N = int(np.ceil(b * V / max(per_rank - m0, 1.0)))
-            nodes = int(np.ceil(N / ranks_per_node))
-            N = nodes * ranks_per_node
-            it = ref["iterations"] * (V / ref["voxels"]) ** g
-            T = t_v * (V / N) * it / ref["iterations"]
-            out.append(dict(n=n_img, node_gb=mem_gb, ranks=N, nodes=nodes,
-                            mem_per_rank_gb=(m0 + b * V / N) / 2**30, iterations=it, seconds=T))
-    return dict(bytes_per_voxel=b, m0_mb=m0 / 2**20, iteration_exponent=g, seconds_per_voxel=t_v,
-                ranks_per_node=32, rows=out)
+    for n in (1024, 2048):
+        for t in (2, 4, 8, 16):
+            N = n // t
+            m = m0 + b * t * n * n
+            per_node = int(min(node_cores, usable // m))
+            nodes = int(np.ceil(N / per_node)) if per_node else None
+            out.append(dict(n=n, layers=t, ranks=N, mem_per_rank_gb=m / 2**30, ranks_per_node=per_node,
+                            nodes=nodes, iterations=ref["iterations"] * (n**3 / ref["voxels"]) ** g,
+                            seconds=t_v * t * n * n / eff))
+    return dict(bytes_per_voxel=float(b), m0_mb=float(m0 / 2**20), iteration_exponent=g,
+                seconds_per_voxel=t_v, efficiency_2_ranks=eff, node_cores=node_cores, node_gb=node_gb,
+                rows=out)
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="128,192")
     ap.add_argument("--ranks", default="1,2")
+    ap.add_argument("--largest", type=int, help="also this size on 2 ranks only (what fits this machine)")
     ap.add_argument("--json", help="also write the rows and the projection as JSON")
     args = ap.parse_args()
     from voxperm.generators import random_sphere_pack
@@ -106,15 +112,16 @@ def main():
 
     sizes = [int(s) for s in args.sizes.split(",")]
     ranks = [int(s) for s in args.ranks.split(",")]
+    plan = [(n, ranks) for n in sizes] + ([(args.largest, [2])] if args.largest else [])
     print("dense random sphere packs, d = 15 voxels, walls BC along z, PETSc backend, rtol 1e-6")
     print(f"{'size':>6} {'ranks':>5} {'dofs':>10} {'iters':>5} {'setup s':>8} {'total s':>8} "
           f"{'peak MB per rank':>18} {'B/voxel/rank':>12} {'k (voxel^2)':>11}")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for n in sizes:
+        for n, rks in plan:
             path = Path(tmp) / f"pack_{n}.h5"
             write_image(path, random_sphere_pack((n, n, n), diameter=15.0, solid_fraction=0.60, seed=n), 1e-6)
-            for nr in ranks:
+            for nr in rks:
                 r, err = run(n, nr, path)
                 if r is None:
                     print(f"{n:>5}³ {nr:>5} failed: {err}", flush=True)
@@ -135,11 +142,14 @@ def main():
     proj = project(rows)
     print(f"model: {proj['bytes_per_voxel']:.0f} bytes per voxel per rank + {proj['m0_mb']:.0f} MB per rank; "
           f"iterations ~ voxels^{proj['iteration_exponent']:.3f}; {proj['seconds_per_voxel'] * 1e6:.2f} s per "
-          "million voxels per rank")
-    print(f"{'image':>6} {'node GB':>7} {'nodes':>5} {'ranks':>6} {'GB/rank':>7} {'iters':>6} {'hours':>6}")
+          f"million voxels on one rank; 2-rank efficiency {proj['efficiency_2_ranks']:.2f}")
+    print(f"projection, nodes of {proj['node_cores']} cores and {proj['node_gb']} GB (80 % usable):")
+    print(f"{'image':>6} {'layers':>6} {'ranks':>6} {'GB/rank':>7} {'ranks/node':>10} {'nodes':>5} "
+          f"{'iters':>5} {'minutes':>7}")
     for p in proj["rows"]:
-        print(f"{p['n']:>5}³ {p['node_gb']:>7} {p['nodes']:>5} {p['ranks']:>6} {p['mem_per_rank_gb']:7.2f} "
-              f"{p['iterations']:6.0f} {p['seconds'] / 3600:6.2f}")
+        nodes = p["nodes"] if p["nodes"] is not None else "-"
+        print(f"{p['n']:>5}³ {p['layers']:>6} {p['ranks']:>6} {p['mem_per_rank_gb']:7.1f} "
+              f"{p['ranks_per_node']:>10} {nodes:>5} {p['iterations']:5.0f} {p['seconds'] / 60:7.1f}")
     if args.json:
         Path(args.json).write_text(json.dumps(dict(rows=rows, projection=proj), indent=2))
 
