@@ -5,7 +5,7 @@ import pytest
 from voxperm.generators import random_sphere_pack, sc_sphere_array
 from voxperm.io import ImageError
 from voxperm.stokes import permeability
-from voxperm.stokes.permeability import P_ATM
+from voxperm.stokes.results import P_ATM
 
 
 def channel_x(n=24, w=3):

@@ -188,6 +188,11 @@ def read_slab(source, layout: ImageLayout, x0: int, x1: int, *, pore_value=None,
     Returns
     -------
     (x1 - x0, ny, nz) bool ndarray
+
+    Raises
+    ------
+    ImageError
+        For a slab outside the image, or values :func:`voxperm.io.to_pore` refuses.
     """
     if not 0 <= x0 < x1 <= layout.shape[0]:
         raise ImageError(f"slab {x0}:{x1} is outside the image's {layout.shape[0]} x-layers")

@@ -8,8 +8,6 @@ axes of a checkpoint made from the same image and settings (its fingerprint).
 from __future__ import annotations
 
 import hashlib
-import json
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,14 +15,11 @@ import numpy as np
 from ..errors import InputError
 from ..io.images import write_json
 from ..units import peak_memory_mb
-from .permeability import AxisResult, PermeabilityResult, permeability
+from .permeability import permeability
+from .results import _FINGERPRINT_KEYS, PermeabilityResult, _as_dict, _checkpointed, permeability_tensor
 from .refine import refine_study
 
 __all__ = ["solve_axes", "fingerprint", "permeability_tensor"]
-
-_FINGERPRINT_KEYS = ("bc", "fluid", "p_in", "p_out", "viscosity", "density", "rtol", "schur", "wall",
-                     "backend")
-
 
 def fingerprint(pore, voxel_size, settings: dict, refine: int = 0) -> str:
     """Identify an image and the solve settings that change k.
@@ -61,30 +56,6 @@ def fingerprint(pore, voxel_size, settings: dict, refine: int = 0) -> str:
     return h.hexdigest()[:16]
 
 
-def permeability_tensor(res: PermeabilityResult, axes) -> list | None:
-    """The full tensor (m²; rows = flux, columns = forcing) of a periodic run.
-
-    Parameters
-    ----------
-    res : PermeabilityResult
-        A result holding each forcing direction's flux column
-        (:attr:`AxisResult.tensor_column_m2`, set by periodic solves).
-    axes : sequence of str
-        The axes solved, in order.
-
-    Returns
-    -------
-    list of list of float, or None
-        None unless all three axes were solved with periodic boundaries.
-    """
-    if res.bc != "periodic" or list(axes) != ["x", "y", "z"]:
-        return None
-    cols = [res.axes[a].tensor_column_m2 for a in axes]
-    if any(c is None for c in cols):
-        return None
-    return np.array(cols).T.tolist()
-
-
 def _refined(pore, voxel_size, axis, levels, kw):
     """The image as given, with the resolution study's extrapolation attached."""
     results, _ = refine_study(pore, voxel_size, axis=axis, levels=levels, **kw)
@@ -92,24 +63,6 @@ def _refined(pore, voxel_size, axis, levels, kw):
     r.axes[axis].refinement = results[-1].axes[axis].refinement
     r.peak_memory_mb = max(x.peak_memory_mb for x in results)
     return r
-
-
-def _checkpointed(path, fp, axes) -> dict:
-    """Axes a checkpoint at ``path`` holds for fingerprint ``fp`` (else {})."""
-    try:
-        old = json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return {}
-    if old.get("fingerprint") != fp:
-        return {}
-    return {a: AxisResult.from_dict(a, d) for a, d in old.get("axes", {}).items() if a in axes}
-
-
-def _as_dict(res, axes, source, fp) -> dict:
-    data = replace(res, axes={a: res.axes[a] for a in axes if a in res.axes}).to_dict()
-    data["source"] = source
-    data["fingerprint"] = fp
-    return data
 
 
 def solve_axes(pore, voxel_size, axes=("x", "y", "z"), *, refine: int = 0, checkpoint=None,

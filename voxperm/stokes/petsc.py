@@ -40,9 +40,9 @@ from ..io.images import ImageError, check_pore, parse_voxel_size, write_json
 from ..io.slabs import image_layout, read_slab, split_layers
 from ..porespace import AXES
 from ..units import peak_memory_mb
-from .axes import _FINGERPRINT_KEYS, _as_dict, _checkpointed, permeability_tensor
 from .mac import _shift
-from .permeability import AxisResult, PermeabilityResult, _axes_list, _check_positive, _drive, _Flow
+from .results import (_FINGERPRINT_KEYS, AxisResult, PermeabilityResult, _as_dict, _axes_list, _check_positive,
+                      _checkpointed, _drive, _Flow, permeability_tensor)
 from .slabs import Slab, SlabNumbering, connected_slab, ghost_layers, slab_rows
 from .solver import ConvergenceError, SolveInfo
 

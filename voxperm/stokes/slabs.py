@@ -75,7 +75,18 @@ class Slab:
         return self.x1 - self.x0
 
     def neighbours(self, periodic: bool):
-        """Ranks before and after this one along x (None at a wall)."""
+        """Ranks before and after this one along x.
+
+        Parameters
+        ----------
+        periodic : bool
+            Whether the last rank's neighbour is the first.
+
+        Returns
+        -------
+        prev, next : int or None
+            None at a wall.
+        """
         r, n = self.rank, self.size
         prev = r - 1 if r > 0 else (n - 1 if periodic else None)
         nxt = r + 1 if r < n - 1 else (0 if periodic else None)
@@ -304,8 +315,18 @@ class SlabNumbering:
         self.global_layer0 = slab.x0 - g_lo
 
     def owned_coords(self, d):
-        """Coordinates (in the extended slab) of this rank's faces of component ``d``, in
-        the order of their numbers."""
+        """This rank's faces of one velocity component.
+
+        Parameters
+        ----------
+        d : int
+            The component.
+
+        Returns
+        -------
+        tuple of 3 int ndarray
+            Their coordinates in the extended slab, in the order of their numbers.
+        """
         s = self.owned[d]
         c = np.nonzero(self.fid[d][s] >= 0)
         return (c[0] + s.start, c[1], c[2])
