@@ -122,3 +122,20 @@ def test_missing_config_and_corrupt_packing(tmp_path, capsys):
         f.create_group("pebbles")
     assert main(["info", str(bad)]) == 2
     assert "corrupt packing" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_default_pack_and_compact_of_1500_grains_exit_0(tmp_path):
+    """Issue 19's defaults case: a 1500-grain bed of 9 um spheres (friction 0.5) compacted
+    to 4 MPa with the default step limit reaches every stage (measured: 456 000 steps
+    for the first stage, its stiffening included; about 3 minutes on 2 cores)."""
+    p, s = tmp_path / "p.h5", tmp_path / "s.h5"
+    assert main(["pack", "--n-particles", "1500", "--diameter", "9e-6", "--friction", "0.5",
+                 "--out", str(p), "--quiet"]) == 0
+    js = tmp_path / "s.json"
+    assert main(["compact", str(p), "--stress-mpa", "0:4:1", "--out", str(s), "--quiet",
+                 "--json", str(js)]) == 0
+    recs = json.loads(js.read_text())
+    assert [r["stress_mpa"] for r in recs] == [0, 1, 2, 3, 4]
+    for r in recs[1:]:
+        assert r["converged"] and abs(r["wall_stress_mpa"] - r["stress_mpa"]) <= 0.01 * r["stress_mpa"]

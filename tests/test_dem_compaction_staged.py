@@ -219,3 +219,22 @@ def test_info_on_one_stage_of_a_stage_file(staged, capsys, tmp_path):
     assert main(["info", str(out), "--stage", "005", "--json", str(js)]) == 0
     assert json.loads(js.read_text())["source"].endswith(":005")
     assert main(["info", str(out), "--stage", "99"]) == 2
+
+
+def test_loading_friction_is_separate_from_deposition_friction(spheres_bed, staged, tmp_path, capsys):
+    """The bed was deposited with friction 0.5 (the default); loaded with 0.05 the grains
+    slide past each other more easily, so the same stress packs them closer (the
+    friction-porosity trend of every DEM study of granular packings).  The stage file
+    stores the loading friction, so a resumed run goes on with it."""
+    base, base_out, _ = staged                               # the same bed, 1 MPa first
+    slip = compact(spheres_bed, CompactionConfig(stresses_mpa=(0.0, 1.0), loading_friction=0.05),
+                   tmp_path / "b.h5", progress=False)
+    assert base[1].converged and slip[1].converged
+    assert base[0].porosity == slip[0].porosity            # stage 0 is the deposited bed
+    assert slip[1].porosity < base[1].porosity - 0.002, (slip[1].porosity, base[1].porosity)
+    assert read_packing(spheres_bed).assembly.friction == pytest.approx(0.5)
+    assert read_packing(tmp_path / "b.h5", stage=1).assembly.friction == pytest.approx(0.05)
+    assert read_packing(base_out, stage=1).assembly.friction == pytest.approx(0.5)
+    assert main(["compact", str(spheres_bed), "--stress-mpa", "0", "--loading-friction", "-1",
+                 "--out", str(tmp_path / "c.h5")]) == 2
+    assert "loading friction must be a coefficient >= 0" in capsys.readouterr().err

@@ -45,7 +45,10 @@ def register(sub) -> None:
     c.add_argument("--tolerance", type=float, default=0.01, help="stress tolerance (default 0.01)")
     c.add_argument("--local-damping", type=float, default=0.7, help="quasi-static local damping")
     c.add_argument("--density-scaling", type=float, default=1.0, help="inertia scaling (default 1)")
-    c.add_argument("--max-steps", type=int, default=400_000, help="step limit per stage")
+    c.add_argument("--max-steps", type=int, default=1_000_000,
+                   help="step limit of the servo part of a stage (default 1e6)")
+    c.add_argument("--loading-friction", type=float,
+                   help="grain friction during loading (default: the packing's deposition friction)")
     c.add_argument("--resume", action="store_true", help="continue after the last stage in OUT")
     c.add_argument("--json", help="write the stage list as JSON")
     c.add_argument("--csv-dir", help="write each stage's spheres/pebbles as x,y,z,r CSV here")
@@ -124,7 +127,8 @@ def _cmd_compact(args):
     cfg = CompactionConfig(stresses_mpa=parse_stresses(args.stress_mpa),
                            youngs_modulus=args.youngs_modulus, local_damping=args.local_damping,
                            density_scaling=args.density_scaling, tolerance=args.tolerance,
-                           lateral=args.lateral, max_steps_per_stage=args.max_steps)
+                           lateral=args.lateral, max_steps_per_stage=args.max_steps,
+                           loading_friction=args.loading_friction)
     pk = read_packing(args.packing, stage=args.stage)
     records = compact(pk, cfg, args.out, resume=args.resume, progress=not args.quiet)
     _stage_table(records, sys.stdout)

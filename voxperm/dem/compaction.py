@@ -39,7 +39,7 @@ from .measure import cell_spheres, interior_box, porosity_in_box, porosity_profi
 from .servo import add_top_wall, set_servo, wall_area
 from .simulation import Settings, Simulation
 
-__all__ = ["CompactionConfig", "StageRecord", "compact", "prepare", "stiffen_under_load", "run_stage",
+__all__ = ["CompactionConfig", "StageRecord", "compact", "prepare", "set_friction", "stiffen_under_load", "run_stage",
            "stage_record", "parse_stresses"]
 
 
@@ -68,7 +68,12 @@ class CompactionConfig:
     check_interval : int
         Steps between two equilibrium checks.
     max_steps_per_stage : int
-        Step limit of one stage.
+        Step limit of the servo part of one stage (the stiffening before the
+        first loaded stage is not counted).  A safety net: a stage ends at
+        equilibrium, so the limit changes no converged result.  The default
+        (1e6) has room for the first stage of a 1500-grain bed of 9 um
+        spheres, which took 456 000 steps with its stiffening (seed 1,
+        friction 0.5, 0 -> 1 MPa; 400 000 was the limit before).
     gain : float
         Servo gain factor alpha (``G = alpha A / (K dt)``).
     vmax_per_step : float
@@ -81,6 +86,13 @@ class CompactionConfig:
         Relaxation steps per stiffness decade while stiffening.
     gravity_ramp : bool
         Raise gravity with the stiffness (see :func:`stiffen_under_load`).
+    loading_friction : float or None
+        Sliding friction of the grains during loading; None keeps the
+        deposition friction of the packing.  Deposition and loading often use
+        different values: a bed deposited with low friction comes out dense,
+        then the grains get their real friction for the loading (or the
+        reverse, to see how far a loose bed yields).  Set when the loading
+        starts, so stage 0 and every later stage store it.
     """
 
     stresses_mpa: tuple = tuple(float(s) for s in range(17))
@@ -91,13 +103,14 @@ class CompactionConfig:
     tolerance: float = 0.01
     unbalanced_ratio: float = 0.01
     check_interval: int = 500
-    max_steps_per_stage: int = 400_000
+    max_steps_per_stage: int = 1_000_000
     gain: float = 0.05
     vmax_per_step: float = 1e-4        # wall speed cap, mean radii per step
     lateral_wall_friction: float = 0.0  # lubricated oedometer: no Janssen arching
     lateral: str = "fixed"
     ramp_steps: int = 2000             # relaxation steps per stiffness decade
     gravity_ramp: bool = True          # raise gravity with the stiffness (stiffen_under_load)
+    loading_friction: float | None = None   # None: the packing's (deposition) friction
 
     def __post_init__(self):
         s = np.asarray(self.stresses_mpa, float)
@@ -107,6 +120,9 @@ class CompactionConfig:
             raise InputError("lateral must be 'fixed' (oedometric) or 'servo' (isotropic)")
         if not 0 < self.tolerance < 1:
             raise InputError("tolerance must be in (0, 1)")
+        if self.loading_friction is not None and not (0 <= float(self.loading_friction) < 10):
+            raise InputError(f"loading friction must be a coefficient >= 0, got {self.loading_friction!r}: "
+                             "pass `loading_friction`, e.g. 0.5")
 
     def to_dict(self):
         """The options as plain values (JSON).
@@ -202,7 +218,23 @@ def prepare(pk, cfg: CompactionConfig, progress=None):
     for k, n in enumerate(walls.names):
         if n[0] in "xy":
             walls.friction[k] = cfg.lateral_wall_friction
-    return _build(pk, cfg, walls)
+    sim = _build(pk, cfg, walls)
+    if cfg.loading_friction is not None:
+        set_friction(sim, cfg.loading_friction)
+    return sim
+
+
+def set_friction(sim, mu):
+    """Give every grain the sliding friction ``mu`` (and the pair constants that use it).
+
+    Parameters
+    ----------
+    sim : Simulation
+    mu : float
+        Sliding friction coefficient.
+    """
+    sim.mu[:] = float(mu)
+    _set_stiffness(sim, sim.kn.copy(), np.where(sim.kn > 0, sim.ks / sim.kn, 1.0))
 
 
 def _gravity(sim, factor, g0):

@@ -403,7 +403,8 @@ class Simulation:
         a = self._asm
         kw = {k: getattr(a, k) for k in a.__dataclass_fields__}
         kw.update(position=self.pos.copy(), quaternion=self.quat.copy(), velocity=self.vel.copy(),
-                  angular_velocity=self.angular_velocity(), kn=self.kn.copy(), ks=self.ks.copy())
+                  angular_velocity=self.angular_velocity(), kn=self.kn.copy(), ks=self.ks.copy(),
+                  friction=self.mu.copy())
         return Assembly(**kw)
 
     def pair_contacts(self):

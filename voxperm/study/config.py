@@ -17,7 +17,8 @@ A study TOML is a ``voxperm pack`` config (seed, n_particles, [box],
     pnm = false                   # also the pore-network permeability
     youngs_modulus = 7e10         # compaction stiffness (kn = pi E r)
     gravity_ramp = true           # raise gravity with the stiffness before loading
-    max_steps_per_stage = 400000
+    loading_friction = 0.5        # grain friction during loading (default: the deposition friction)
+    max_steps_per_stage = 1000000
     backend = "serial"            # or "petsc": each solve an MPI job of mpi_ranks ranks
     mpi_ranks = 2
     mpi_launcher = "mpiexec -n {ranks}"   # e.g. "srun -n {ranks}" in a Slurm allocation
@@ -65,7 +66,7 @@ class StudyConfig:
         Solver settings.
     pnm : bool
         Also the pore-network estimate per solve.
-    youngs_modulus, gravity_ramp, max_steps_per_stage
+    youngs_modulus, gravity_ramp, max_steps_per_stage, loading_friction
         Compaction settings (:class:`~voxperm.dem.compaction.CompactionConfig`).
     solve_threads : int
         numba threads of each solve task.
@@ -95,7 +96,8 @@ class StudyConfig:
     pnm: bool = False
     youngs_modulus: float = 7e10
     gravity_ramp: bool = True
-    max_steps_per_stage: int = 400_000
+    max_steps_per_stage: int = 1_000_000
+    loading_friction: float | None = None
     solve_threads: int = 1
     backend: str = "serial"
     mpi_ranks: int = 1
