@@ -231,3 +231,24 @@ def test_headless_solve_imports_no_plotting(small):
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert "IMPORTED []" in p.stdout
+
+
+def test_convert_writes_slab_readable_hdf5(tmp_path, capsys):
+    """`voxperm convert` keeps every voxel and the voxel size and stores one chunk per
+    x-layer (what MPI ranks read slab by slab); a slab read gives the same layers."""
+    import h5py
+
+    from voxperm.io import read_image
+    from voxperm.io.slabs import image_layout, read_slab
+
+    src = SAMPLE.parent / "berea_64.npz"
+    out = tmp_path / "b.h5"
+    assert main(["convert", str(src), str(out)]) == 0
+    assert "readable by slabs" in capsys.readouterr().out
+    a, b = read_image(src), read_image(out)
+    assert (a.pore == b.pore).all() and a.voxel_size == b.voxel_size
+    with h5py.File(out) as f:
+        assert f["image"].chunks == (1, 64, 64)
+    lay = image_layout(out)
+    assert (read_slab(out, lay, 10, 20) == a.pore[10:20]).all()
+    assert main(["convert", str(tmp_path / "missing.npz"), str(tmp_path / "x.h5")]) == 2
