@@ -103,3 +103,11 @@ def test_one_rank_reads_any_format_and_a_raw_file_in_c_order_by_slabs(tmp_path, 
         import json
         out[name] = json.loads(js.read_text())["axes"]["x"]["k_m2"]
     assert out["raw"] == pytest.approx(out["npz"], rel=1e-12)
+
+
+def test_unknown_reading_options_are_refused():
+    from voxperm.errors import InputError
+    from voxperm.stokes.petsc import petsc_permeability
+
+    with pytest.raises(InputError, match=r"unknown argument\(s\) \['treshold'\]"):
+        petsc_permeability(str(SAMPLE), axis="x", treshold=90)

@@ -243,6 +243,10 @@ def petsc_permeability(image, voxel_size=None, axis="z", bc: str = "walls", *,
         When the only rank runs out of memory (with several, the job is aborted
         after the rank's number is printed).
     """
+    unknown = set(read_kw) - {"dataset", "pore_value", "threshold", "pore", "shape", "dtype", "order"}
+    if unknown:
+        raise InputError(f"unknown argument(s) {sorted(unknown)} of petsc_permeability: the reading "
+                         "options are dataset, pore_value, threshold, pore, shape, dtype, order")
     PETSc = _petsc()
     comm = PETSc.COMM_WORLD
     mcomm = comm.tompi4py()
