@@ -33,7 +33,6 @@ shows where that limit bites.
 """
 import argparse
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -59,7 +58,9 @@ if PETSc.COMM_WORLD.getRank() == 0:
 
 
 def run(n, ranks, path):
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
+    from voxperm.stokes.mpi_job import child_env
+
+    env = child_env()
     env.update(OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
     out = subprocess.run(["mpiexec", "--allow-run-as-root", "--oversubscribe", "-n", str(ranks),
                           sys.executable, "-c", CHILD, str(path)], capture_output=True, text=True, env=env)

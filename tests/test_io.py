@@ -172,3 +172,25 @@ def test_periodic_winding():
     im2[2:6, 3, 1] = True         # touches x = 0 and x = 5, at different (y, z)
     assert flowing_fluid(im2, "x").any()
     assert not percolating_fluid_periodic(im2, "x").any()
+
+
+def test_slab_reader_checks_a_raw_layout_like_the_whole_image_reader(tmp_path):
+    """The slab reader uses read_image's raw checks: a bad shape or dtype is one clear error."""
+    from voxperm.io import ImageError
+    from voxperm.io.slabs import image_layout, read_slab
+
+    raw = tmp_path / "a.raw"
+    np.arange(2 * 3 * 4, dtype=np.uint8).reshape(2, 3, 4).astype(bool).astype(np.uint8).tofile(raw)
+    with pytest.raises(ImageError, match="is not NX,NY,NZ integers"):
+        image_layout(raw, shape="2,x,4", dtype="uint8", order="C")
+    with pytest.raises(ImageError, match="unknown `dtype`"):
+        image_layout(raw, shape="2,3,4", dtype="nonsense", order="C")
+    with pytest.raises(ImageError, match="needs 48"):
+        image_layout(raw, shape="2,3,4", dtype="uint16", order="C")
+    lay = image_layout(raw, shape="2,3,4", dtype="uint8", order="C", voxel_size=1e-6)
+    assert read_slab(raw, lay, 1, 2).shape == (1, 3, 4)
+    with pytest.raises(ImageError, match="has no dataset 'other' \\(datasets: image\\)"):
+        p = tmp_path / "i.h5"
+        from voxperm.io import write_image
+        write_image(p, np.ones((2, 2, 2), bool), 1e-6)
+        image_layout(p, dataset="other")

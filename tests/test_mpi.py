@@ -7,7 +7,6 @@ Marked ``mpi``: kept out of the default run (it needs ``make mpi`` and takes
 about 6 minutes on 2 cores).
 """
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -20,6 +19,7 @@ from conftest import SAMPLE, slit
 from voxperm.generators import sc_sphere_array
 from voxperm.io import read_image, write_image
 from voxperm.stokes import permeability
+from voxperm.stokes.mpi_job import child_env
 from voxperm.stokes.petsc import petsc_available
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,10 +32,8 @@ RTOL = 1e-7
 
 
 def mpiexec(n, *args, timeout=900):
-    """Run ``args`` on ``n`` ranks; the output is returned (this process may have initialised
-    MPI as a singleton: its OMPI_/PMIX_ variables would make the child think it runs inside
-    a job, so they are dropped)."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
+    """Run ``args`` on ``n`` ranks, one thread each; the output is returned."""
+    env = child_env()
     env["OMP_NUM_THREADS"] = env["NUMBA_NUM_THREADS"] = "1"
     r = subprocess.run(["mpiexec", "--allow-run-as-root", "--oversubscribe", "-n", str(n), *args],
                        capture_output=True, text=True, stdin=subprocess.DEVNULL, timeout=timeout, env=env)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-__all__ = ["add_read_options", "read", "say_error", "axes_of"]
+__all__ = ["add_read_options", "read", "read_options", "say_error", "axes_of"]
 
 
 def add_read_options(p):
@@ -26,12 +26,17 @@ def read(args):
     """The image named by ``args.image`` with the reading options."""
     from ..io import read_image
 
+    return read_image(args.image, voxel_size=args.voxel_size, **read_options(args))
+
+
+def read_options(args) -> dict:
+    """The reading options of ``args`` as keyword arguments of :func:`voxperm.io.read_image`
+    (a whole-number ``--pore-value`` as an int, so it matches integer labels)."""
     pv = args.pore_value
     if pv is not None and float(pv).is_integer():
         pv = int(pv)
-    return read_image(args.image, dataset=args.dataset, voxel_size=args.voxel_size,
-                      pore_value=pv, threshold=args.threshold, pore=args.pore,
-                      shape=args.shape, dtype=args.dtype, order=args.order)
+    return dict(dataset=args.dataset, pore_value=pv, threshold=args.threshold, pore=args.pore,
+                shape=args.shape, dtype=args.dtype, order=args.order)
 
 
 def say_error(text: str) -> None:

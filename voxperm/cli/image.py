@@ -9,7 +9,7 @@ from ..io import write_json
 from ..io.packing import is_packing_file
 from ..io.slabs import SLAB_FORMATS
 from ..units import MILLIDARCY_M2
-from ._common import add_read_options, axes_of, read
+from ._common import add_read_options, axes_of, read, read_options
 
 
 def register(sub) -> None:
@@ -100,6 +100,8 @@ def _print_table(res, im, out):
 def _cmd_solve(args):
     from ..stokes.axes import solve_axes
 
+    if args.resume and not args.json:
+        raise InputError("--resume needs --json OUT (the checkpoint of finished axes)")
     if args.backend == "petsc" and not is_packing_file(args.image):
         return _cmd_solve_petsc(args)
     im = read(args)
@@ -109,8 +111,6 @@ def _cmd_solve(args):
               progress=not args.quiet, backend=args.backend, petsc_options=args.petsc_options)
     if args.refine and args.refine > 1 and args.fields:
         raise InputError("--fields cannot be combined with --refine: solve once to write fields")
-    if args.resume and not args.json:
-        raise InputError("--resume needs --json OUT (the checkpoint of finished axes)")
     res, fields = solve_axes(im.pore, im.voxel_size, axes_of(args.axis), refine=args.refine,
                              checkpoint=args.json, resume=args.resume,
                              return_fields=bool(args.fields), source=im.source, log=print, **kw)
@@ -135,14 +135,7 @@ def _cmd_solve_petsc(args):
     if args.fields:
         raise InputError("--fields is not gathered from the PETSc ranks: use --backend serial to "
                          "write fields")
-    if args.resume and not args.json:
-        raise InputError("--resume needs --json OUT (the checkpoint of finished axes)")
-    pv = args.pore_value
-    if pv is not None and float(pv).is_integer():
-        pv = int(pv)
-    read_kw = {k: v for k, v in dict(dataset=args.dataset, pore_value=pv, threshold=args.threshold,
-                                     pore=args.pore, shape=args.shape, dtype=args.dtype,
-                                     order=args.order).items() if v is not None}
+    read_kw = {k: v for k, v in read_options(args).items() if v is not None}
     image, vs = args.image, args.voxel_size
     ext = Path(image).suffix.lower()
     by_slabs = ext in SLAB_FORMATS and not (ext == ".raw" and args.order != "C")

@@ -222,24 +222,37 @@ def _natural_key(s):
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)]
 
 
-def _read_h5(path, dataset):
+def _open_h5(path):
+    """An HDF5 file (path or binary file object) opened for reading."""
     import h5py
 
     try:
-        f = h5py.File(path, "r")
+        return h5py.File(path, "r")
     except OSError as e:
         raise ImageError(f"cannot read {path} as HDF5 ({e.__class__.__name__}): the file is "
                          "corrupt or not HDF5") from None
-    with f:
-        name = dataset or "image"
-        if name not in f:
-            keys = []
-            f.visit(lambda k: keys.append(k) if isinstance(f[k], h5py.Dataset) else None)
-            raise ImageError(f"{path} has no dataset {name!r} (datasets: {', '.join(keys) or 'none'}): "
-                             "pass `dataset` NAME")
-        ds = f[name]
-        if not isinstance(ds, h5py.Dataset):
-            raise ImageError(f"{path}:{name} is a group, not a dataset: pass `dataset` GROUP/NAME")
+
+
+def _h5_dataset(f, path, dataset):
+    """The dataset ``dataset`` (default ``image``) of an open file, or a clear error."""
+    import h5py
+
+    name = dataset or "image"
+    if name not in f:
+        keys = []
+        f.visit(lambda k: keys.append(k) if isinstance(f[k], h5py.Dataset) else None)
+        raise ImageError(f"{path} has no dataset {name!r} (datasets: {', '.join(keys) or 'none'}): "
+                         "pass `dataset` NAME")
+    ds = f[name]
+    if not isinstance(ds, h5py.Dataset):
+        raise ImageError(f"{path}:{name} is a group, not a dataset: pass `dataset` GROUP/NAME")
+    return ds
+
+
+def _read_h5(path, dataset):
+    with _open_h5(path) as f:
+        ds = _h5_dataset(f, path, dataset)
+        name = ds.name.lstrip("/")
         try:
             arr = ds[()]
         except OSError as e:
@@ -297,7 +310,8 @@ def _read_tiff(path):
     return np.ascontiguousarray(stack.transpose(2, 1, 0))
 
 
-def _read_raw(path, shape, dtype, order):
+def _raw_layout(path, shape, dtype, order):
+    """Shape and dtype of a ``.raw`` file, checked against its size."""
     if shape is None or dtype is None:
         raise ImageError(f"{path}: a .raw file needs `shape` NX,NY,NZ and `dtype` (e.g. uint8)")
     if isinstance(shape, str):
@@ -319,6 +333,11 @@ def _read_raw(path, shape, dtype, order):
                          "check `shape` and `dtype`")
     if order not in ("C", "F"):
         raise ImageError(f"unknown raw order {order!r}: use 'F' (x fastest) or 'C' (z fastest)")
+    return shape, dt
+
+
+def _read_raw(path, shape, dtype, order):
+    shape, dt = _raw_layout(path, shape, dtype, order)
     return np.fromfile(path, dtype=dt).reshape(shape, order=order)
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .images import ImageError, parse_voxel_size, to_pore
+from .images import ImageError, _h5_dataset, _open_h5, _raw_layout, parse_voxel_size, to_pore
 
 __all__ = ["ImageLayout", "image_layout", "read_slab", "split_layers"]
 
@@ -87,25 +87,10 @@ def split_layers(nx: int, ranks: int, min_layers: int = 2) -> list:
     return bounds
 
 
-def _open_h5(source):
-    import h5py
-
-    try:
-        return h5py.File(source, "r")
-    except OSError as e:
-        raise ImageError(f"cannot read {source} as HDF5 ({e.__class__.__name__}): the file is "
-                         "corrupt or not HDF5") from None
-
-
 def _dataset(f, source, dataset):
-    import h5py
-
-    name = dataset or "image"
-    if name not in f or not isinstance(f[name], h5py.Dataset):
-        raise ImageError(f"{source} has no dataset {name!r}: pass `dataset` NAME")
-    ds = f[name]
+    ds = _h5_dataset(f, source, dataset)
     if ds.ndim != 3:
-        raise ImageError(f"{source}:{name} has {ds.ndim} dimensions: expected a 3D image")
+        raise ImageError(f"{source}:{ds.name.lstrip('/')} has {ds.ndim} dimensions: expected a 3D image")
     return ds
 
 
@@ -145,13 +130,7 @@ def image_layout(path, *, dataset=None, voxel_size=None, shape=None, dtype=None,
     if ext in (".h5", ".hdf5"):
         return _h5_layout(p, str(p), dataset, voxel_size)
     if ext == ".raw" and order == "C":
-        if shape is None or dtype is None:
-            raise ImageError(f"{p}: a .raw file needs `shape` NX,NY,NZ and `dtype` (e.g. uint8)")
-        shp = tuple(int(s) for s in (shape.split(",") if isinstance(shape, str) else shape))
-        dt = np.dtype(dtype)
-        if p.stat().st_size != int(np.prod(shp)) * dt.itemsize:
-            raise ImageError(f"{p} has {p.stat().st_size} bytes but shape {shp} of {dt} needs "
-                             f"{int(np.prod(shp)) * dt.itemsize}: check `shape` and `dtype`")
+        shp, dt = _raw_layout(p, shape, dtype, order)
         vs = parse_voxel_size(voxel_size) if voxel_size is not None else None
         return ImageLayout(str(p), shp, vs, (0.0, 0.0, 0.0), None, dt.str, (shp, dt.str))
     what = ".raw in F order (x fastest)" if ext == ".raw" else ext

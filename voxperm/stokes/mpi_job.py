@@ -19,7 +19,7 @@ from pathlib import Path
 from ..errors import InputError, NumericalError
 from ..io.images import write_json
 
-__all__ = ["run_mpi_solve", "DEFAULT_LAUNCHER"]
+__all__ = ["run_mpi_solve", "child_env", "DEFAULT_LAUNCHER"]
 
 DEFAULT_LAUNCHER = "mpiexec -n {ranks}"
 """The command that starts ``ranks`` MPI processes (``{ranks}`` is filled in)."""
@@ -61,8 +61,7 @@ def run_mpi_solve(image, axis, ranks: int = 2, launcher: str = DEFAULT_LAUNCHER,
     if int(ranks) < 1:
         raise InputError(f"`mpi_ranks` must be at least 1, got {ranks}")
     cmd = shlex.split(launcher.format(ranks=int(ranks)))
-    # a process that initialised MPI itself must not pass its job's variables on
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
+    env = child_env()
     with tempfile.TemporaryDirectory(prefix="voxperm-mpi-") as tmp:
         args, out = Path(tmp) / "args.json", Path(tmp) / "result.json"
         args.write_text(json.dumps(dict(image=str(image), axis=axis, **kw)))
@@ -78,6 +77,20 @@ def run_mpi_solve(image, axis, ranks: int = 2, launcher: str = DEFAULT_LAUNCHER,
             raise NumericalError(f"MPI solve of {image} along {axis} on {ranks} ranks failed "
                                  f"(exit {r.returncode}): {lines[-1] if lines else 'no message'}")
         return json.loads(out.read_text())
+
+
+def child_env() -> dict:
+    """This process's environment for a new MPI job it starts.
+
+    A process that initialised MPI itself (petsc4py or mpi4py import it as an
+    MPI singleton) holds Open MPI's ``OMPI_``/``PMIX_``/``OPAL_`` variables; passed
+    on, they make the child ``mpiexec`` think it runs inside that job.
+
+    Returns
+    -------
+    dict
+    """
+    return {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
 
 
 def _main(argv):

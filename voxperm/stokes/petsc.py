@@ -40,9 +40,8 @@ from ..io.images import ImageError, check_pore, parse_voxel_size, write_json
 from ..io.slabs import image_layout, read_slab, split_layers
 from ..porespace import AXES
 from ..units import peak_memory_mb
-from .mac import _shift
 from .results import (_FINGERPRINT_KEYS, AxisResult, PermeabilityResult, _as_dict, _axes_list, _check_positive,
-                      _checkpointed, _drive, _Flow, permeability_tensor)
+                      _checkpointed, _drive, _Flow, permeability_tensor, thin_faces)
 from .slabs import Slab, SlabNumbering, connected_slab, ghost_layers, slab_rows
 from .solver import ConvergenceError, SolveInfo
 
@@ -447,10 +446,7 @@ def _measure(mcomm, num, rows, x, a, spacing):
         other = tuple(e for e in range(3) if e != a)
         planes = u_grid.sum(axis=other) * g
     planes = mcomm.allreduce(planes, op=MPI.SUM)
-    thin = np.zeros(fid.shape, dtype=bool)
-    for e in range(3):
-        if e != a:
-            thin |= (_shift(fid, e, -1, num.periodic, -1) < 0) & (_shift(fid, e, 1, num.periodic, -1) < 0)
+    thin = thin_faces(fid, a, num.periodic)
     w = np.abs(us[a])
     tot = mcomm.allreduce(np.array([w[thin[own][exists]].sum(), w.sum()]), op=MPI.SUM)
     return planes, list(sums), float(tot[0] / tot[1]) if tot[1] > 0 else 0.0

@@ -266,18 +266,35 @@ def thin_channel_fraction(system, u, a) -> float:
         In [0, 1].
     """
     fid = system.face_index[a]
-    periodic = system.bc == "periodic"
     exists = fid >= 0
-    thin = np.zeros(fid.shape, dtype=bool)
-    for e in range(3):
-        if e == a:
-            continue
-        lo = _shift(fid, e, -1, periodic, -1) < 0
-        hi = _shift(fid, e, 1, periodic, -1) < 0
-        thin |= lo & hi
+    thin = thin_faces(fid, a, system.bc == "periodic")
     w = np.abs(u[fid[exists]])
     tot = w.sum()
     return float(w[thin[exists]].sum() / tot) if tot > 0 else 0.0
+
+
+def thin_faces(fid, a, periodic) -> np.ndarray:
+    """Faces normal to ``a`` whose neighbours on both sides along some tangential axis
+    are missing (one-voxel-wide channels; see :func:`thin_channel_fraction`).
+
+    Parameters
+    ----------
+    fid : int ndarray
+        Face numbers of component ``a`` (-1: no unknown).
+    a : int
+        The component.
+    periodic : bool
+
+    Returns
+    -------
+    bool ndarray
+        Same shape as ``fid``.
+    """
+    thin = np.zeros(fid.shape, dtype=bool)
+    for e in range(3):
+        if e != a:
+            thin |= (_shift(fid, e, -1, periodic, -1) < 0) & (_shift(fid, e, 1, periodic, -1) < 0)
+    return thin
 
 
 def cell_fields(system, us, p):

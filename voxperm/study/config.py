@@ -38,6 +38,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from ..dem.config import ConfigError, PackConfig, parse_config
+from ..stokes.mpi_job import DEFAULT_LAUNCHER
 
 __all__ = ["StudyConfig", "load_study", "ConfigError"]
 
@@ -101,7 +102,7 @@ class StudyConfig:
     solve_threads: int = 1
     backend: str = "serial"
     mpi_ranks: int = 1
-    mpi_launcher: str = "mpiexec -n {ranks}"
+    mpi_launcher: str = DEFAULT_LAUNCHER
     source: str = ""
     notes: dict = field(default_factory=dict)
 

@@ -110,12 +110,12 @@ def task_solve(image, axis, out, params: dict, threads: int = 1, pnm: bool = Fal
     params = dict(params)
     mpi = {k: params.pop(k) for k in ("mpi_ranks", "mpi_launcher") if k in params}
     if params.get("backend") == "petsc":        # one MPI job per solve
-        from ..stokes.mpi_job import run_mpi_solve
+        from ..stokes.mpi_job import DEFAULT_LAUNCHER, run_mpi_solve
 
         params.pop("backend")
         t = time.perf_counter()
         d = run_mpi_solve(image, axis, ranks=mpi.get("mpi_ranks", 1),
-                          launcher=mpi.get("mpi_launcher", "mpiexec -n {ranks}"), **params)
+                          launcher=mpi.get("mpi_launcher", DEFAULT_LAUNCHER), **params)
         d["wall_seconds"] = time.perf_counter() - t
         im = read_image(image) if pnm else None
     else:
