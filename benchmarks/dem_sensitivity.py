@@ -5,12 +5,15 @@ given stresses, the central cube imaged per stage, k along x, y, z) runs on the
 config's reduced ([quick]) case; the table gives mean +- standard deviation over
 the seeds of:
 
-* ``phi0``: porosity of the cube at 0 MPa;
+* ``phi0``, ``phiN``: porosity of the cube at 0 MPa and at the last stress;
 * ``AI0``: k_v / k_h at 0 MPa;
 * ``dkh03``, ``dkv03``: loss of k_h, k_v from 0 to 3 MPa (%; to the last
   stress when there is no 3 MPa stage);
 * ``dkh316``, ``dkv316``: loss from 3 MPa to the last stress (%), when the
   stresses go past 3 MPa;
+* ``plate0``, ``rod0``: mean inclination of the plates' short axes and of the
+  elongated grains' long axes at 0 MPa (degrees from the horizontal plane for
+  the long axis, from the vertical for the short axis: 0 = lying flat);
 * ``dplate02``, ``drod02``: change of the mean inclination of the plates and of
   the elongated grains from 0 to 2 MPa (degrees; negative = flatter; the
   second-to-last stress when there is no 2 MPa stage), when the case has them;
@@ -22,7 +25,9 @@ the seeds of:
 A variant is a set of overrides: ``study.KEY=VALUE`` (a [study] key, e.g.
 ``study.contact_law=hertz``), ``material.KEY=VALUE`` (deposition material, e.g.
 ``material.friction=0.5``), ``box.orientation=random``, ``pack.KEY=VALUE`` (a
-pluviation key, e.g. ``pack.n_particles=900``) or ``grains.add=FILE.toml`` (the
+pluviation key, e.g. ``pack.n_particles=900``), ``class.NAME.KEY=VALUE`` (a scalar key
+of the grain class NAME, e.g. ``class.elongated.orientation=random`` or
+``class.plate.max_tilt_deg=45``) or ``grains.add=FILE.toml`` (the
 ``[[class]]`` tables of FILE join the config's grain classes, e.g.
 ``benchmarks/fine_silt_class.toml``).  Variants with the
 same deposition overrides share one pluviation per seed (the first of them
@@ -99,6 +104,14 @@ def apply(cfg, over: dict, seed: int):
                 pack = replace(pack, **{key: v})
             except TypeError:
                 raise SystemExit(f"unknown override {k!r}: {key!r} is not a pluviation key") from None
+        elif table == "class":
+            cname, _, field = key.partition(".")
+            names = [c.name for c in pack.classes]
+            if cname not in names or field not in ("orientation", "max_tilt_deg", "n_pebbles", "fraction"):
+                raise SystemExit(f"bad override {k!r}: write class.NAME.KEY=VALUE with NAME one of {names} "
+                                 "and KEY orientation, max_tilt_deg, n_pebbles or fraction")
+            pack = replace(pack, classes=tuple(replace(c, **{field: v}) if c.name == cname else c
+                                               for c in pack.classes))
         elif table == "grains" and key == "add":
             from voxperm.dem.config import parse_config
             from voxperm.study.config import read_toml
@@ -108,7 +121,7 @@ def apply(cfg, over: dict, seed: int):
             extra = parse_config({"class": data["class"]}).classes
             pack = replace(pack, classes=tuple(pack.classes) + tuple(extra))
         else:
-            raise SystemExit(f"unknown override {k!r} (study.*, material.*, box.*, pack.*, grains.add)")
+            raise SystemExit(f"unknown override {k!r} (study.*, material.*, box.*, pack.*, class.*, grains.add)")
     return replace(cfg, pack=pack, **study)
 
 
@@ -139,7 +152,7 @@ def metrics(folder: Path) -> dict:
     # 0 -> 3 MPa and 0 -> 2 MPa when those stages exist, else the last and second-to-last
     last = _at(st, 3.0) or st[-1]
     pre = _at(st, 2.0) or (st[-2] if len(st) > 2 else st[-1])
-    m = dict(phi0=first["porosity"], AI0=first.get("ai"),
+    m = dict(phi0=first["porosity"], phiN=st[-1]["porosity"], AI0=first.get("ai"),
              dkh03=100 * (1 - last["kh_mD"] / first["kh_mD"]) if first.get("kh_mD") and last.get("kh_mD")
              else None,
              dkv03=100 * (1 - last["kv_mD"] / first["kv_mD"]) if first.get("kv_mD") and last.get("kv_mD")
@@ -156,13 +169,16 @@ def metrics(folder: Path) -> dict:
         r3 = _at(recs, last["stress_mpa"])
         m["bonds3"] = 100 * r3["n_bonds"] / recs[0]["n_bonds"]
     inc0, inc2 = first["mean_inclination_deg"], pre["mean_inclination_deg"]
-    for cls, key in (("plate", "dplate02"), ("elongated", "drod02")):
+    for cls, key, at0 in (("plate", "dplate02", "plate0"), ("elongated", "drod02", "rod0")):
+        if cls in inc0:
+            m[at0] = inc0[cls]
         if cls in inc0 and cls in inc2:
             m[key] = inc2[cls] - inc0[cls]
     return m
 
 
-COLUMNS = ("phi0", "AI0", "kh0", "kv0", "dkh03", "dkv03", "dkh316", "dkv316", "dplate02", "drod02",
+COLUMNS = ("phi0", "phiN", "AI0", "kh0", "kv0", "dkh03", "dkv03", "dkh316", "dkv316", "plate0", "rod0",
+           "dplate02", "drod02",
            "ov", "ovg", "bonds3")
 
 
@@ -176,7 +192,7 @@ def table(rows: dict) -> str:
             if not v:
                 cells.append("-")
                 continue
-            fmt = ".4f" if c in ("phi0", "AI0") else ".2f"
+            fmt = ".4f" if c in ("phi0", "phiN", "AI0") else ".2f"
             cells.append(f"{np.mean(v):{fmt}} ± {np.std(v):{fmt}}")
         lines.append(f"| {name} | {len(per_seed)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -210,8 +226,6 @@ def main(argv=None):
     owner = {}
     for n, o in variants:
         owner.setdefault(dep_key(o), n)
-    if () not in owner:
-        raise SystemExit("a variant without deposition overrides is needed (e.g. base:)")
     dep = [(n, o) for n, o in variants if owner[dep_key(o)] == n]
     load = [(n, o) for n, o in variants if owner[dep_key(o)] != n]
     seconds = {}
