@@ -16,7 +16,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 import warnings
@@ -32,6 +31,7 @@ def main(argv=None):
     ap.add_argument("--offsets-um", default="0,0,0;8,0,0;-8,0,0;0,8,0;0,-8,0;0,0,8;0,0,-8")
     ap.add_argument("--json")
     a = ap.parse_args(argv)
+    from voxperm.io import write_json
     from voxperm.raster.grains import GrainsError, read_grains, sample_box
     from voxperm.raster.sample import image_packing
     from voxperm.stokes import permeability
@@ -72,9 +72,8 @@ def main(argv=None):
     print(f"k_v/k_h over {len(rows)} positions: {ai.mean():.3f} +- {ai.std(ddof=1):.3f} "
           f"(range {ai.min():.3f} .. {ai.max():.3f}); porosity {phi.mean():.4f} +- {phi.std(ddof=1):.4f}")
     if a.json:
-        with open(a.json, "w") as f:
-            json.dump(dict(config=a.config, stages=a.stages, stage=stage, centre_m=c0.tolist(),
-                           rows=rows), f, indent=1)
+        write_json(a.json, dict(config=a.config, stages=a.stages, stage=stage, centre_m=c0.tolist(),
+                                rows=rows))
     return 0
 
 

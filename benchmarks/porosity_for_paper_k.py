@@ -34,15 +34,17 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
+from voxperm.io import write_json
+from voxperm.study.report import kozeny_carman
+
 HERE = Path(__file__).resolve().parent
 SEEDS_JSON = HERE / "results" / "paper_shenhu_seeds.json"
 STAGES = ("0", "2", "3", "16")
 
 
 def kc_factor(phi):
-    """phi^3 / (1 - phi)^2, the porosity part of Kozeny-Carman."""
-    phi = np.asarray(phi, float)
-    return phi ** 3 / (1.0 - phi) ** 2
+    """phi^3 / (1 - phi)^2, the porosity part of Kozeny-Carman (180 k_KC / d^2)."""
+    return 180.0 * kozeny_carman(np.asarray(phi, float), 1.0)
 
 
 def fit(phi, k):
@@ -108,9 +110,7 @@ def main(argv=None):
                 print(f"| {Path(f).name} | {name} | {np.mean(p0):.3f} ± {np.std(p0):.3f} | {last} | "
                       f"{np.mean(kh):.0f} |")
     if a.json:
-        tmp = Path(a.json).with_suffix(".tmp")
-        tmp.write_text(json.dumps(out, indent=1))
-        tmp.replace(a.json)
+        write_json(a.json, out)
     return 0
 
 
