@@ -245,11 +245,10 @@ def main(argv=None):
           f"({time.perf_counter() - t0:.0f} s; {a.jobs} at once, one thread each)\n")
     print(table(rows))
     if a.json:
-        Path(a.json).write_text(json.dumps(dict(config=a.config, seeds=seeds, stresses=stresses,
-                                                variants={n: o for n, o in variants},
-                                                rows=rows,
-                                                seconds={f"{n}_s{s}": v for (n, s), v in seconds.items()}),
-                                           indent=1))
+        from voxperm.io import write_json
+        write_json(a.json, dict(config=a.config, seeds=seeds, stresses=stresses,
+                                variants={n: o for n, o in variants}, rows=rows,
+                                seconds={f"{n}_s{s}": v for (n, s), v in seconds.items()}))
     return 0
 
 

@@ -126,8 +126,8 @@ def main(argv=None):
     print(f"\n{base.name}: {len(seeds)} seeds, full size ({time.perf_counter() - t0:.0f} s)\n")
     print(table(base.name, rows))
     if a.json:
-        Path(a.json).write_text(json.dumps(dict(config=a.config, seeds=seeds, rows=rows,
-                                                paper=PAPER.get(base.name, {})), indent=1))
+        from voxperm.io import write_json
+        write_json(a.json, dict(config=a.config, seeds=seeds, rows=rows, paper=PAPER.get(base.name, {})))
     return 0
 
 
