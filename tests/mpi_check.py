@@ -75,7 +75,7 @@ def solve_part(work, comm):
 def connect_part(work, comm):
     from voxperm.io.slabs import split_layers
     from voxperm.porespace import flowing_fluid, percolating_fluid_periodic
-    from voxperm.stokes.mac import _pressure_unknowns
+    from voxperm.stokes.mac import pressure_unknowns
     from voxperm.stokes.slabs import Slab, connected_slab
 
     cases = json.loads((work / "cases.json").read_text())["connect"]
@@ -97,7 +97,7 @@ def connect_part(work, comm):
                 ref = flowing_fluid(pore, axis) if bc == "walls" else percolating_fluid_periodic(pore, axis)
                 ref_pin = np.zeros_like(ref)
                 if bc == "periodic":
-                    ref_pin = ref & (_pressure_unknowns(ref, True)[0] < 0)
+                    ref_pin = ref & (pressure_unknowns(ref, True)[0] < 0)
                 out.append(dict(seed=c["seed"], bc=bc, axis=axis, voxels=int(ref.sum()),
                                 same_fluid=bool((fl == ref).all()), same_pins=bool((pn == ref_pin).all()),
                                 pins=int(ref_pin.sum())))

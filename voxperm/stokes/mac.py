@@ -60,7 +60,7 @@ import scipy.sparse as sp
 from ..errors import InputError
 from . import _kernels as kern
 
-__all__ = ["MacSystem", "assemble"]
+__all__ = ["MacSystem", "assemble", "face_sides", "pressure_unknowns", "viscous_table", "gradient_table"]
 
 WALL_RULES = ("mirror", "corner")
 
@@ -188,10 +188,28 @@ def _shift(arr, e, s, periodic, fill):
     return out
 
 
-def _face_sides(fluid, d, periodic, axis):
+def face_sides(fluid, d, periodic, axis):
     """Fluid state of the low and high voxel of every face normal to ``d``.
 
     Reservoir voxels beyond the inlet/outlet faces count as fluid.
+
+    Parameters
+    ----------
+    fluid : (nx, ny, nz) bool ndarray
+        Flowing fluid voxels.
+    d : int
+        Face normal (velocity component).
+    periodic : bool
+        Periodic boundaries (the face grid has ``n_d`` faces along ``d``,
+        else ``n_d + 1``).
+    axis : int or None
+        Flow axis with walls (its reservoirs count as fluid).
+
+    Returns
+    -------
+    lo, hi : bool ndarray
+        On the face grid of component ``d``; a face is a velocity unknown
+        where both are True.
     """
     if periodic:
         hi = fluid
@@ -260,10 +278,10 @@ def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
     c = V / h**2
     g = V / h
 
-    pid, n_p = _pressure_unknowns(fluid, periodic)
+    pid, n_p = pressure_unknowns(fluid, periodic)
     A_list, G_list, fid_list, w_list, rhs_list = [], [], [], [], []
     for d in range(3):
-        lo, hi = _face_sides(fluid, d, periodic, axis)
+        lo, hi = face_sides(fluid, d, periodic, axis)
         exists = lo & hi
         fshape = exists.shape
         fid = np.full(fshape, -1, dtype=np.int64)
@@ -291,9 +309,24 @@ def assemble(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
                      rhs_u=rhs_list, fluid=fluid)
 
 
-def _pressure_unknowns(fluid, periodic):
-    """Pressure numbers of the fluid voxels (-1 elsewhere); periodic: one voxel of each
-    periodic cluster is pinned (no unknown), removing the constant null space."""
+def pressure_unknowns(fluid, periodic):
+    """Pressure numbers of the fluid voxels.
+
+    Parameters
+    ----------
+    fluid : (nx, ny, nz) bool ndarray
+        Flowing fluid voxels.
+    periodic : bool
+        With periodic boundaries one voxel of each periodic cluster is pinned
+        (no unknown), removing the constant null space.
+
+    Returns
+    -------
+    pid : int64 ndarray
+        Unknown number of each voxel's pressure, -1 for solid and pinned voxels.
+    n_p : int
+        Number of pressure unknowns.
+    """
     pmask = fluid.copy()
     if periodic:
         from ..porespace import _periodic_windings

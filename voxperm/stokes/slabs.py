@@ -35,7 +35,7 @@ from scipy import ndimage
 
 from ..errors import InputError
 from ..porespace import _FACE_STRUCTURE, cluster_windings, periodic_face_edges
-from .mac import _face_sides, gradient_table, viscous_table
+from .mac import face_sides, gradient_table, viscous_table
 
 __all__ = ["Slab", "connected_slab", "ghost_layers", "SlabNumbering", "slab_rows", "SlabRows"]
 
@@ -277,7 +277,7 @@ class SlabNumbering:
         last = slab.rank == slab.size - 1
         self.lo, self.hi, exists = [], [], []
         for d in range(3):
-            lo, hi = _face_sides(fluid, d, periodic, None if periodic else axis)
+            lo, hi = face_sides(fluid, d, periodic, None if periodic else axis)
             self.lo.append(lo)
             self.hi.append(hi)
             exists.append(lo & hi)

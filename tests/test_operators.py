@@ -1,0 +1,88 @@
+"""The matrix-free MAC operators apply the same operator as the assembled system.
+
+Reference: :func:`voxperm.stokes.mac.assemble` (CSR blocks, scipy products),
+the discretisation the solver is verified with against analytic and
+published results.  Tolerance 1e-14 relative to |A| |x|: both sum the same
+seven products per row, in possibly another order (round-off of a few ulp).
+"""
+import numpy as np
+import pytest
+
+from voxperm.porespace import flowing_fluid, percolating_fluid_periodic
+from voxperm.stokes.mac import assemble
+from voxperm.stokes.operators import mac_operator
+
+CASES = [(bc, axis, wall) for bc in ("walls", "periodic") for axis in (0, 1, 2) for wall in ("corner", "mirror")]
+
+
+def _image(rng, shape, porosity):
+    return rng.random(shape) < porosity
+
+
+def _close(a, b, scale):
+    return np.max(np.abs(a - b), initial=0.0) <= 1e-14 * scale
+
+
+@pytest.mark.parametrize("bc,axis,wall", CASES)
+@pytest.mark.parametrize("seed", [0, 1])
+def test_blocks_equal_the_assembled_ones(bc, axis, wall, seed):
+    rng = np.random.default_rng(100 * seed + 3 * axis + (bc == "periodic"))
+    shape = tuple(int(n) for n in rng.integers(4, 10, 3))
+    pore = _image(rng, shape, 0.75)
+    fluid = pore if seed == 0 else (percolating_fluid_periodic(pore) if bc == "periodic"
+                                     else flowing_fluid(pore, axis))
+    if not fluid.any():
+        pytest.skip("no flowing fluid in this draw")
+    spacing = (1.0, 1.0, 1.0) if seed == 0 else tuple(rng.uniform(0.5, 2.0, 3))
+    ax = None if bc == "periodic" else axis
+    ref = assemble(fluid, bc=bc, axis=ax, spacing=spacing, force=axis if bc == "periodic" else None, wall=wall)
+    op = mac_operator(fluid, bc=bc, axis=ax, spacing=spacing, wall=wall)
+    assert op.n_u == ref.n_u and op.n_p == ref.n_p and op.dofs == ref.dofs
+    for d in range(3):
+        A, G = ref.A[d], ref.G[d]
+        if A.shape[0] == 0:
+            continue
+        x = rng.standard_normal(A.shape[0])
+        p = rng.standard_normal(ref.n_p)
+        scale = abs(A).sum(axis=1).max() * np.abs(x).max()
+        assert _close(op.viscous(d, x), A @ x, scale)
+        assert np.array_equal(op.diagonal(d), A.diagonal())           # summed in the same order
+        assert _close(op.gradient(d, p), G @ p, abs(G).sum(axis=1).max() * np.abs(p).max())
+    u = [rng.standard_normal(n) for n in ref.n_u]
+    GT = [g.T.tocsr() for g in ref.G]
+    div = sum(GT[d] @ u[d] for d in range(3))
+    assert _close(op.divergence(u), div, 6 * max(np.abs(np.concatenate(u)).max(), 1.0) * max(spacing) ** 2)
+    x = rng.standard_normal(ref.dofs)
+    M = ref.matrix()
+    assert _close(op.matvec(x), M @ x, abs(M).sum(axis=1).max() * np.abs(x).max())
+
+
+def test_operator_is_symmetric():
+    # <y, K x> = <K y, x>: the saddle-point operator is symmetric like the assembled one
+    rng = np.random.default_rng(5)
+    fluid = flowing_fluid(_image(rng, (9, 8, 7), 0.7), 2)
+    op = mac_operator(fluid, bc="walls", axis=2, spacing=(1.0, 0.7, 1.3))
+    x, y = rng.standard_normal((2, op.dofs))
+    assert np.dot(y, op.matvec(x)) == pytest.approx(np.dot(op.matvec(y), x), rel=1e-12)
+
+
+def test_operator_holds_less_than_the_matrices():
+    rng = np.random.default_rng(6)
+    fluid = flowing_fluid(_image(rng, (24, 24, 24), 0.6), 0)
+    op = mac_operator(fluid, bc="walls", axis=0)
+    ref = assemble(fluid, bc="walls", axis=0)
+    csr = sum(m.data.nbytes + m.indices.nbytes + m.indptr.nbytes for m in ref.A + ref.G)
+    # four int32 padded grids (a face grid one layer longer along its axis), 2 B per velocity unknown
+    n = 26 ** 3
+    assert op.nbytes == 3 * 4 * (n + 26 * 26) + 4 * n + 2 * sum(op.n_u)
+    assert op.nbytes < 0.3 * csr
+
+
+def test_bad_arguments_are_refused():
+    fluid = np.ones((4, 4, 4), bool)
+    with pytest.raises(ValueError, match="wall rule"):
+        mac_operator(fluid, wall="slip")
+    with pytest.raises(ValueError, match="boundary condition"):
+        mac_operator(fluid, bc="open", axis=0)
+    with pytest.raises(ValueError, match="flow axis"):
+        mac_operator(fluid, bc="walls", axis=None)

@@ -1,0 +1,166 @@
+"""numba kernels of the matrix-free MAC operators (:mod:`voxperm.stokes.operators`).
+
+Each velocity component ``d`` is held as its face numbers on a one-cell padded
+face grid (int32, -1 where the face is no unknown) and one 16-bit code per
+unknown: for each of the six neighbours (slots: -1 and +1 along x, y, z) two
+bits say what a *missing* neighbour adds to the diagonal, in units of that
+direction's coefficient (0, 1 or 2: the wall rules of :mod:`voxperm.stokes.mac`),
+and bit 12 marks a half control volume (inlet/outlet faces).  A neighbour that
+is an unknown is read from the face grid.  The diagonal is summed in the same
+slot order as :func:`voxperm.stokes._kernels.viscous_rows`, so it equals the
+assembled one bit for bit.
+"""
+import numba as nb
+import numpy as np
+
+HALF_CELL = 1 << 12
+"""Code bit of a velocity unknown with a half control volume (inlet/outlet face)."""
+
+
+@nb.njit(parallel=True, cache=True)
+def face_codes(fshape, stride, fidp, lop, hip, d, axis, periodic, mirror, codes):
+    """The 16-bit codes of the unknowns of component ``d`` (see the module doc).
+
+    ``fshape`` is the face grid's shape, ``stride`` the strides of the padded
+    arrays ``fidp`` (face numbers or -1, flat) and ``lop``/``hip`` (fluid
+    state of the voxels below and above each face, flat); ``axis`` the flow
+    axis (-1 when periodic).  The rules are those of ``viscous_rows``.
+    """
+    n0, n1, n2 = fshape[0], fshape[1], fshape[2]
+    for i0 in nb.prange(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                q = ((i0 + 1) * (n1 + 2) + (i1 + 1)) * (n2 + 2) + (i2 + 1)
+                row = fidp[q]
+                if row < 0:
+                    continue
+                half = False
+                if not periodic and d == axis:
+                    cd = i0 if d == 0 else (i1 if d == 1 else i2)
+                    half = cd == 0 or cd == fshape[d] - 1
+                code = HALF_CELL if half else 0
+                slot = 0
+                for e in range(3):
+                    ce0 = i0 if e == 0 else (i1 if e == 1 else i2)
+                    for s in (-1, 1):
+                        nbq = q + s * stride[e]
+                        if fidp[nbq] < 0:
+                            ce = ce0 + s
+                            inside = periodic or (ce >= 0 and ce < fshape[e])
+                            k = 0
+                            if e == d:
+                                if periodic or d != axis or inside:
+                                    k = 1
+                            else:
+                                if not inside:
+                                    if periodic or e != axis:
+                                        k = 2          # lateral box wall: mirror ghost
+                                elif mirror or half:
+                                    k = 2              # mirror ghost; half cells always
+                                else:
+                                    k = (1 if not lop[nbq] else 0) + (1 if not hip[nbq] else 0)
+                            code |= k << (2 * slot)
+                        slot += 1
+                codes[row] = code
+    return codes
+
+
+@nb.njit(parallel=True, cache=True)
+def viscous_apply(fshape, stride, fidp, codes, coef_axes, d, x, out, diag_only):
+    """``out = A_d x`` (or the diagonal of ``A_d`` when ``diag_only``), matrix-free."""
+    n0, n1, n2 = fshape[0], fshape[1], fshape[2]
+    for i0 in nb.prange(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                q = ((i0 + 1) * (n1 + 2) + (i1 + 1)) * (n2 + 2) + (i2 + 1)
+                row = fidp[q]
+                if row < 0:
+                    continue
+                code = codes[row]
+                w = 0.5 if code & HALF_CELL else 1.0
+                diag = 0.0
+                off = 0.0
+                slot = 0
+                for e in range(3):
+                    coef = coef_axes[e] if e == d else coef_axes[e] * w
+                    for s in (-1, 1):
+                        nb_ = fidp[q + s * stride[e]]
+                        if nb_ >= 0:
+                            diag += coef
+                            off += coef * x[nb_]
+                        else:
+                            k = (code >> (2 * slot)) & 3
+                            if k:
+                                diag += (coef_axes[e] if e == d else k * coef)
+                        slot += 1
+                out[row] = diag if diag_only else diag * x[row] - off
+    return out
+
+
+@nb.njit(parallel=True, cache=True)
+def gradient_apply(fshape, stride, fidp, pidp, pstride, g, d, p, out, accumulate):
+    """``out (+)= G_d p``: ``g (p_above - p_below)`` on every unknown face of component ``d``.
+
+    ``pidp`` is the one-cell padded grid of pressure numbers (-1 for none;
+    wrapped when periodic) with strides ``pstride``; a face at face-grid
+    position ``c`` has the voxel ``c`` above it and ``c - e_d`` below.
+    """
+    n0, n1, n2 = fshape[0], fshape[1], fshape[2]
+    for i0 in nb.prange(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                q = ((i0 + 1) * (n1 + 2) + (i1 + 1)) * (n2 + 2) + (i2 + 1)
+                row = fidp[q]
+                if row < 0:
+                    continue
+                pq = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (i2 + 1)
+                hi = pidp[pq]
+                lo = pidp[pq - pstride[d]]
+                v = 0.0
+                if hi >= 0:
+                    v += g * p[hi]
+                if lo >= 0:
+                    v -= g * p[lo]
+                out[row] = out[row] + v if accumulate else v
+    return out
+
+
+@nb.njit(parallel=True, cache=True)
+def divergence_apply(pshape, pidp, pstride, fid0, fid1, fid2, fstrides, g3, u0, u1, u2, out):
+    """``out = G^T u`` (the continuity rows): per pressure voxel ``sum_d g_d (u_below - u_above)``.
+
+    ``fid0..2`` are the padded face-number grids of the three components (flat)
+    with strides ``fstrides[d]``; the face below voxel ``v`` along ``d`` sits at
+    face-grid position ``v``, the face above at ``v + e_d`` (wrapped through the
+    padding when periodic).
+    """
+    n0, n1, n2 = pshape[0], pshape[1], pshape[2]
+    for i0 in nb.prange(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                row = pidp[(i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (i2 + 1)]
+                if row < 0:
+                    continue
+                s = 0.0
+                for d in range(3):
+                    st = fstrides[d]
+                    q = (i0 + 1) * st[0] + (i1 + 1) * st[1] + (i2 + 1)
+                    if d == 0:
+                        fid, u = fid0, u0
+                    elif d == 1:
+                        fid, u = fid1, u1
+                    else:
+                        fid, u = fid2, u2
+                    lo = fid[q]
+                    hi = fid[q + st[d]]
+                    if lo >= 0:
+                        s += g3[d] * u[lo]
+                    if hi >= 0:
+                        s -= g3[d] * u[hi]
+                out[row] = s
+    return out
+
+
+def empty_codes(n):
+    """Code array for ``n`` unknowns."""
+    return np.zeros(n, np.uint16)

@@ -1,0 +1,291 @@
+"""Matrix-free MAC Stokes operators: the stencil of :mod:`voxperm.stokes.mac`, applied
+from the image without assembling a matrix.
+
+:func:`mac_operator` builds, for one image and boundary condition, what the
+stencil needs and nothing more: per velocity component its face numbers on a
+padded face grid (int32) and a 16-bit code per unknown (which missing
+neighbours add to the diagonal, and by how much, under the wall rule; which
+faces have a half control volume), and the pressure numbers on a padded voxel
+grid (int32).  :class:`MacOperator` then applies the viscous blocks ``A_d``,
+their diagonals, the gradient ``G`` and the divergence ``G^T`` and the whole
+saddle-point operator ``[[A, G], [G^T, 0]]``, with the same unknown numbering
+and the same values as :func:`voxperm.stokes.mac.assemble` (the kernels are in
+:mod:`voxperm.stokes._matfree`; the rules are documented in :mod:`voxperm.stokes.mac`).
+
+Memory: ``4 (n + 2)^3`` bytes per padded grid (four of them; the face grids
+one layer more along their own axis) plus 2 bytes per velocity unknown: about
+16 B per voxel plus 6 B per pore voxel for a large cube, against about 80 B
+per voxel for the assembled CSR blocks ``A`` and ``G`` of a 24^3 image at
+porosity 0.6 (measured in the tests: 0.28 of their bytes at that size).
+
+Examples
+--------
+>>> import numpy as np
+>>> from voxperm.stokes.mac import assemble
+>>> fluid = np.ones((6, 5, 4), bool)
+>>> op = mac_operator(fluid, bc="walls", axis=2)
+>>> sysm = assemble(fluid, bc="walls", axis=2)
+>>> x = np.random.default_rng(0).random(op.dofs)
+>>> bool(np.allclose(op.matvec(x), sysm.matrix() @ x, rtol=1e-14, atol=1e-13))
+True
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from . import _matfree as kern
+from .mac import WALL_RULES, face_sides, pressure_unknowns
+
+__all__ = ["MacOperator", "mac_operator"]
+
+
+@dataclass
+class MacOperator:
+    """The MAC Stokes operator of one image and boundary condition, matrix-free.
+
+    Attributes
+    ----------
+    shape : tuple of int
+        Image shape ``(nx, ny, nz)``.
+    spacing : tuple of float
+        Voxel edges in units of the reference edge.
+    bc : str
+        ``'walls'`` or ``'periodic'``.
+    axis : int or None
+        Flow axis for ``'walls'``.
+    wall : str
+        Tangential wall rule (``'corner'`` or ``'mirror'``).
+    n_u : list of int
+        Velocity unknowns per component.
+    n_p : int
+        Pressure unknowns.
+    """
+
+    shape: tuple
+    spacing: tuple
+    bc: str
+    axis: int | None
+    wall: str
+    n_u: list
+    n_p: int
+    _fshape: list = field(repr=False)
+    _fidp: list = field(repr=False)
+    _fstride: list = field(repr=False)
+    _codes: list = field(repr=False)
+    _pidp: np.ndarray = field(repr=False)
+    _pstride: np.ndarray = field(repr=False)
+
+    @property
+    def dofs(self) -> int:
+        """All unknowns: the three velocity components and the pressure."""
+        return sum(self.n_u) + self.n_p
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the operator's arrays."""
+        return int(sum(a.nbytes for a in self._fidp) + sum(a.nbytes for a in self._codes)
+                   + self._pidp.nbytes)
+
+    def _coef(self):
+        h = np.asarray(self.spacing, float)
+        V = float(np.prod(h))
+        return V / h ** 2, V / h
+
+    def viscous(self, d: int, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``A_d x``: the viscous block of component ``d``.
+
+        Parameters
+        ----------
+        d : int
+            Component (0, 1, 2).
+        x : ndarray, shape (n_u[d],)
+        out : ndarray, optional
+            Written in place.
+
+        Returns
+        -------
+        ndarray, shape (n_u[d],)
+        """
+        c, _ = self._coef()
+        x = np.ascontiguousarray(x, dtype=float)
+        out = np.empty(self.n_u[d]) if out is None else out
+        return kern.viscous_apply(self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
+                                  x, out, False)
+
+    def diagonal(self, d: int) -> np.ndarray:
+        """The diagonal of ``A_d`` (equal bit for bit to the assembled one).
+
+        Parameters
+        ----------
+        d : int
+            Component.
+
+        Returns
+        -------
+        ndarray, shape (n_u[d],)
+        """
+        c, _ = self._coef()
+        out = np.empty(self.n_u[d])
+        return kern.viscous_apply(self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
+                                  np.zeros(1), out, True)
+
+    def gradient(self, d: int, p: np.ndarray, out: np.ndarray | None = None,
+                 accumulate: bool = False) -> np.ndarray:
+        """``G_d p``: the pressure gradient on the faces of component ``d``.
+
+        Parameters
+        ----------
+        d : int
+            Component.
+        p : ndarray, shape (n_p,)
+        out : ndarray, optional
+            Written in place (added to when ``accumulate``).
+        accumulate : bool
+            ``out += G_d p`` instead of ``out = G_d p``.
+
+        Returns
+        -------
+        ndarray, shape (n_u[d],)
+        """
+        _, g = self._coef()
+        p = np.ascontiguousarray(p, dtype=float)
+        if out is None:
+            out = np.zeros(self.n_u[d])
+        return kern.gradient_apply(self._fshape[d], self._fstride[d], self._fidp[d], self._pidp,
+                                   self._pstride, float(g[d]), d, p, out, accumulate)
+
+    def divergence(self, u, out: np.ndarray | None = None) -> np.ndarray:
+        """``G^T u`` (the continuity rows of the saddle-point system).
+
+        Parameters
+        ----------
+        u : sequence of 3 ndarray
+            Face velocities of the three components.
+        out : ndarray, optional
+            Written in place.
+
+        Returns
+        -------
+        ndarray, shape (n_p,)
+        """
+        _, g = self._coef()
+        u = [np.ascontiguousarray(a, dtype=float) for a in u]
+        out = np.empty(self.n_p) if out is None else out
+        return kern.divergence_apply(np.array(self.shape, np.int64), self._pidp, self._pstride,
+                                     self._fidp[0], self._fidp[1], self._fidp[2],
+                                     np.stack(self._fstride), g, u[0], u[1], u[2], out)
+
+    def split(self, x):
+        """Split a vector of :attr:`dofs` values into the velocity components and the pressure."""
+        out, s = [], 0
+        for n in self.n_u:
+            out.append(x[s:s + n])
+            s += n
+        return out, x[s:]
+
+    def matvec(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``[[A, G], [G^T, 0]] x``, the saddle-point operator of :meth:`MacSystem.matrix`.
+
+        Parameters
+        ----------
+        x : ndarray, shape (dofs,)
+        out : ndarray, optional
+
+        Returns
+        -------
+        ndarray, shape (dofs,)
+        """
+        x = np.ascontiguousarray(x, dtype=float)
+        out = np.empty(self.dofs) if out is None else out
+        u, p = self.split(x)
+        ou, op_ = self.split(out)
+        for d in range(3):
+            self.viscous(d, u[d], ou[d])
+            self.gradient(d, p, ou[d], accumulate=True)
+        self.divergence(u, op_)
+        return out
+
+
+def _padded(a, periodic, fill=-1):
+    if periodic:
+        return np.pad(a, 1, mode="wrap")
+    return np.pad(a, 1, mode="constant", constant_values=fill)
+
+
+def _strides(shape):
+    p = [n + 2 for n in shape]
+    return np.array([p[1] * p[2], p[2], 1], np.int64)
+
+
+def mac_operator(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
+                 spacing=(1.0, 1.0, 1.0), wall: str = "corner") -> MacOperator:
+    """The matrix-free MAC operator of the flowing fluid of an image.
+
+    Parameters
+    ----------
+    fluid : (nx, ny, nz) bool ndarray
+        Flowing fluid voxels (reduced to the connected cluster(s)), as for
+        :func:`~voxperm.stokes.mac.assemble`.
+    bc : {'walls', 'periodic'}
+        Boundary condition.
+    axis : int
+        Flow axis (``bc='walls'``).
+    spacing : sequence of 3 float
+        Voxel edges in units of a reference length.
+    wall : {'corner', 'mirror'}
+        Tangential no-slip rule.
+
+    Returns
+    -------
+    MacOperator
+        Same unknown numbering and values as :func:`~voxperm.stokes.mac.assemble`.
+
+    Raises
+    ------
+    InputError
+        For an unknown wall rule or boundary condition, a missing flow axis, or
+        more than 2**31 unknowns in one component.
+    """
+    if wall not in WALL_RULES:
+        raise InputError(f"unknown wall rule {wall!r}: use 'mirror' or 'corner'")
+    periodic = bc == "periodic"
+    if not periodic and bc != "walls":
+        raise InputError(f"unknown boundary condition {bc!r}: use 'walls' or 'periodic'")
+    if not periodic and axis not in (0, 1, 2):
+        raise InputError(f"bc='walls' needs a flow axis 0, 1 or 2, got {axis!r}")
+    fluid = np.ascontiguousarray(fluid, dtype=bool)
+    pid, n_p = pressure_unknowns(fluid, periodic)
+    if n_p >= 2 ** 31:
+        raise InputError("more than 2**31 pressure unknowns: split the image")
+    pidp = _padded(pid.astype(np.int32), periodic).ravel()
+    del pid
+    fshape, fidp_l, fstride, codes_l, n_u = [], [], [], [], []
+    ax = -1 if axis is None or periodic else int(axis)
+    for d in range(3):
+        lo, hi = face_sides(fluid, d, periodic, axis)
+        exists = lo & hi
+        nu = int(exists.sum())
+        if nu >= 2 ** 31:
+            raise InputError("more than 2**31 unknowns in one velocity component: split the image")
+        fid = np.full(exists.shape, -1, np.int32)
+        fid[exists] = np.arange(nu, dtype=np.int32)
+        del exists
+        fidp = _padded(fid, periodic).ravel()
+        lop = _padded(lo, periodic, False).ravel()
+        hip = _padded(hi, periodic, False).ravel()
+        del lo, hi
+        st = _strides(fid.shape)
+        codes = kern.face_codes(np.array(fid.shape, np.int64), st, fidp, lop, hip, d, ax, periodic,
+                                wall == "mirror", kern.empty_codes(nu))
+        fshape.append(np.array(fid.shape, np.int64))
+        fidp_l.append(fidp)
+        fstride.append(st)
+        codes_l.append(codes)
+        n_u.append(nu)
+    return MacOperator(shape=tuple(fluid.shape), spacing=tuple(float(s) for s in spacing), bc=bc,
+                       axis=None if periodic else int(axis), wall=wall, n_u=n_u, n_p=n_p,
+                       _fshape=fshape, _fidp=fidp_l, _fstride=fstride, _codes=codes_l, _pidp=pidp,
+                       _pstride=_strides(fluid.shape))
