@@ -52,6 +52,8 @@ def test_blocks_equal_the_assembled_ones(bc, axis, wall, seed):
     GT = [g.T.tocsr() for g in ref.G]
     div = sum(GT[d] @ u[d] for d in range(3))
     assert _close(op.divergence(u), div, 6 * max(np.abs(np.concatenate(u)).max(), 1.0) * max(spacing) ** 2)
+    f = axis if bc == "periodic" else None
+    assert _close(op.rhs(force=f, p_in=1.0, p_out=0.0), ref.rhs(), np.prod(spacing) / min(spacing))
     x = rng.standard_normal(ref.dofs)
     M = ref.matrix()
     assert _close(op.matvec(x), M @ x, abs(M).sum(axis=1).max() * np.abs(x).max())

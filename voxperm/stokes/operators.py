@@ -178,6 +178,38 @@ class MacOperator:
                                      self._fidp[0], self._fidp[1], self._fidp[2],
                                      np.stack(self._fstride), g, u[0], u[1], u[2], out)
 
+    def rhs(self, force: int | None = None, p_in: float = 1.0, p_out: float = 0.0) -> np.ndarray:
+        """The right-hand side of :meth:`matvec`, as :meth:`MacSystem.rhs` of the same image.
+
+        Parameters
+        ----------
+        force : int, optional
+            Direction of the unit body force (``bc='periodic'``).
+        p_in, p_out : float
+            Inlet and outlet pressure (``bc='walls'``).
+
+        Returns
+        -------
+        ndarray, shape (dofs,)
+        """
+        h = np.asarray(self.spacing, float)
+        V = float(np.prod(h))
+        out = np.zeros(self.dofs)
+        u, _ = self.split(out)
+        if self.bc == "periodic":
+            if force is not None:
+                u[int(force)][:] = V          # every periodic face has a whole control volume
+            return out
+        a = self.axis
+        fid = self._fidp[a].reshape(tuple(int(n) + 2 for n in self._fshape[a]))
+        g = V / h[a]
+        n = int(self._fshape[a][a])            # padded planes 1 and n: the inlet and outlet faces
+        for plane, value in ((1, g * p_in), (n, -g * p_out)):
+            rows = np.take(fid, plane, axis=a)
+            rows = rows[rows >= 0]
+            u[a][rows] += value
+        return out
+
     def split(self, x):
         """Split a vector of :attr:`dofs` values into the velocity components and the pressure."""
         out, s = [], 0
