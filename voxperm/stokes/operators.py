@@ -211,7 +211,19 @@ class MacOperator:
         return out
 
     def split(self, x):
-        """Split a vector of :attr:`dofs` values into the velocity components and the pressure."""
+        """Split a vector into its velocity components and pressure (views).
+
+        Parameters
+        ----------
+        x : ndarray, shape (dofs,)
+
+        Returns
+        -------
+        u : list of 3 ndarray
+            Velocities of the x, y and z faces.
+        p : ndarray
+            Pressures.
+        """
         out, s = [], 0
         for n in self.n_u:
             out.append(x[s:s + n])
