@@ -66,9 +66,11 @@ def face_codes(fshape, stride, fidp, lop, hip, d, axis, periodic, mirror, codes)
 
 
 @nb.njit(parallel=True, cache=True)
-def viscous_apply(fshape, stride, fidp, codes, coef_axes, d, x, out, diag_only):
-    """``out = A_d x`` (or the diagonal of ``A_d`` when ``diag_only``), matrix-free."""
+def viscous_apply(fshape, stride, fidp, codes, coef_axes, d, x, out, diag_only, pidp, pstride, g, p):
+    """``out = A_d x`` (or the diagonal of ``A_d`` when ``diag_only``), matrix-free;
+    plus ``G_d p`` in the same pass when ``p`` is not empty (see :func:`gradient_apply`)."""
     n0, n1, n2 = fshape[0], fshape[1], fshape[2]
+    grad = p.shape[0] > 0
     for i0 in nb.prange(n0):
         for i1 in range(n1):
             for i2 in range(n2):
@@ -93,7 +95,19 @@ def viscous_apply(fshape, stride, fidp, codes, coef_axes, d, x, out, diag_only):
                             if k:
                                 diag += (coef_axes[e] if e == d else k * coef)
                         slot += 1
-                out[row] = diag if diag_only else diag * x[row] - off
+                if diag_only:
+                    out[row] = diag
+                    continue
+                v = diag * x[row] - off
+                if grad:
+                    pq = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (i2 + 1)
+                    hi = pidp[pq]
+                    lo = pidp[pq - pstride[d]]
+                    if hi >= 0:
+                        v += g * p[hi]
+                    if lo >= 0:
+                        v -= g * p[lo]
+                out[row] = v
     return out
 
 

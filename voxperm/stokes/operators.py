@@ -41,6 +41,8 @@ from .mac import WALL_RULES, face_sides, pressure_unknowns
 
 __all__ = ["MacOperator", "mac_operator"]
 
+_NONE = np.zeros(0)
+
 
 @dataclass
 class MacOperator:
@@ -113,7 +115,7 @@ class MacOperator:
         x = np.ascontiguousarray(x, dtype=float)
         out = np.empty(self.n_u[d]) if out is None else out
         return kern.viscous_apply(self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
-                                  x, out, False)
+                                  x, out, False, self._pidp, self._pstride, 0.0, _NONE)
 
     def diagonal(self, d: int) -> np.ndarray:
         """The diagonal of ``A_d`` (equal bit for bit to the assembled one).
@@ -130,7 +132,7 @@ class MacOperator:
         c, _ = self._coef()
         out = np.empty(self.n_u[d])
         return kern.viscous_apply(self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
-                                  np.zeros(1), out, True)
+                                  _NONE, out, True, self._pidp, self._pstride, 0.0, _NONE)
 
     def gradient(self, d: int, p: np.ndarray, out: np.ndarray | None = None,
                  accumulate: bool = False) -> np.ndarray:
@@ -246,9 +248,10 @@ class MacOperator:
         out = np.empty(self.dofs) if out is None else out
         u, p = self.split(x)
         ou, op_ = self.split(out)
-        for d in range(3):
-            self.viscous(d, u[d], ou[d])
-            self.gradient(d, p, ou[d], accumulate=True)
+        c, g = self._coef()
+        for d in range(3):          # A_d u_d + G_d p in one pass over the faces
+            kern.viscous_apply(self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
+                               u[d], ou[d], False, self._pidp, self._pstride, float(g[d]), p)
         self.divergence(u, op_)
         return out
 
