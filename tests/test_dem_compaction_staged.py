@@ -37,7 +37,10 @@ def spheres_bed(tmp_path_factory):
 @pytest.fixture(scope="module")
 def staged(spheres_bed, tmp_path_factory):
     out = tmp_path_factory.mktemp("stages") / "stages.h5"
-    cfg = CompactionConfig(stresses_mpa=(0.0, 1.0, 2.0, 4.0, 8.0, 16.0))
+    # unbalanced ratio 0.003 instead of the default 0.01: this bed's 1 MPa stage
+    # ends at 0.01 with its Love-Weber stress 3.5 % below the wall's (the stage
+    # is not yet at rest inside), at 0.003 within 0.5 % (measured)
+    cfg = CompactionConfig(stresses_mpa=(0.0, 1.0, 2.0, 4.0, 8.0, 16.0), unbalanced_ratio=0.003)
     recs = compact(spheres_bed, cfg, out, progress=False)
     return recs, out, cfg
 

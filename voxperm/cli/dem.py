@@ -94,8 +94,9 @@ def _cmd_pack(args):
           f"wrote {out}")
     if not res.settled:
         say_error(f"not settled within stop.max_time = {cfg.max_time:g} s simulated "
-                  f"(unbalanced ratio {st.unbalanced_ratio:.3g}); the state is in {out} and the "
-                  f"checkpoint {ckpt}: rerun with a larger --max-time and --resume")
+                  f"(unbalanced ratio {st.unbalanced_ratio:.3g}; {res.motion.describe(limit=3)}); "
+                  f"the state is in {out} and the checkpoint {ckpt}: rerun with a larger --max-time "
+                  f"and --resume")
         return 4
     if ckpt.exists():
         ckpt.unlink()

@@ -42,6 +42,7 @@ and in :data:`DEFAULT_TOML`.  Every key is optional::
     [stop]
     unbalanced_ratio = 0.01   # mean net force / mean contact force
     kinetic_ratio = 1e-4      # kinetic energy / that of all grains at terminal speed
+    speed_ratio = 0.01        # every grain: in contact, height change rate / its terminal speed
     check_interval = 2000     # steps between checks (and log lines)
     max_time = 60.0           # simulated seconds before giving up
     checkpoint_interval = 60  # wall-clock seconds between checkpoints
@@ -103,6 +104,7 @@ class PackConfig:
     skin: float = 0.2
     unbalanced_ratio: float = 0.01
     kinetic_ratio: float = 1e-4
+    speed_ratio: float = 0.01
     check_interval: int = 2000
     max_time: float = 60.0
     checkpoint_interval: float = 60.0
@@ -125,6 +127,8 @@ class PackConfig:
             raise ConfigError(f"box.orientation must be 'random' or 'flat', got {self.orientation!r}")
         if not 0.0 <= self.max_tilt_deg <= 90.0:
             raise ConfigError("box.max_tilt_deg must be within 0..90 degrees")
+        if not self.speed_ratio > 0:
+            raise ConfigError("stop.speed_ratio must be > 0 (each grain's speed over its terminal speed)")
         if self.check_interval < 1 or self.max_time <= 0:
             raise ConfigError("stop.check_interval must be >= 1 and stop.max_time > 0")
         if not self.classes:
@@ -190,8 +194,8 @@ class PackConfig:
             integration=dict(safety=self.safety, density_scaling=self.density_scaling,
                              local_damping=self.local_damping, gravity=self.gravity, skin=self.skin),
             stop=dict(unbalanced_ratio=self.unbalanced_ratio, kinetic_ratio=self.kinetic_ratio,
-                      check_interval=self.check_interval, max_time=self.max_time,
-                      checkpoint_interval=self.checkpoint_interval),
+                      speed_ratio=self.speed_ratio, check_interval=self.check_interval,
+                      max_time=self.max_time, checkpoint_interval=self.checkpoint_interval),
             **{"class": [c.to_dict() for c in self.classes]})
 
 
@@ -202,7 +206,7 @@ _SECTIONS = {
                  "rolling_friction", "restitution", "contact_law", "poisson_ratio"},
     "fluid": {"enabled", "density", "viscosity"},
     "integration": {"safety", "density_scaling", "local_damping", "gravity", "skin"},
-    "stop": {"unbalanced_ratio", "kinetic_ratio", "check_interval", "max_time",
+    "stop": {"unbalanced_ratio", "kinetic_ratio", "speed_ratio", "check_interval", "max_time",
              "checkpoint_interval"},
 }
 _CLASS_KEYS = {"name", "fraction", "shape", "size", "elongation", "flatness", "n_pebbles", "template",
@@ -210,7 +214,8 @@ _CLASS_KEYS = {"name", "fraction", "shape", "size", "elongation", "flatness", "n
 
 
 _LATER_KEYS = {"box": {"placement": "bounding_spheres"},
-               "material": {"contact_law": "linear", "poisson_ratio": 0.25}}
+               "material": {"contact_law": "linear", "poisson_ratio": 0.25},
+               "stop": {"speed_ratio": 0.01}}
 
 
 def with_later_defaults(d: dict) -> dict:

@@ -305,7 +305,7 @@ def read_csv(path, material=None, scale: float = 1.0):
 
 
 # -- checkpoints ---------------------------------------------------------------------
-def write_checkpoint(path, cfg, sim, log, wall_seconds) -> Path:
+def write_checkpoint(path, cfg, sim, log, wall_seconds, extra=None) -> Path:
     """Checkpoint of a running pluviation (atomic).
 
     Parameters
@@ -320,6 +320,9 @@ def write_checkpoint(path, cfg, sim, log, wall_seconds) -> Path:
         Log records so far.
     wall_seconds : float
         Wall time spent so far.
+    extra : dict, optional
+        More state of the run's driver (arrays or numbers), returned with the
+        state by :func:`read_checkpoint`.
 
     Returns
     -------
@@ -328,6 +331,7 @@ def write_checkpoint(path, cfg, sim, log, wall_seconds) -> Path:
     """
     st = sim.state()
     st["wall_seconds"] = float(wall_seconds)
+    st.update(extra or {})
     return write_packing(path, sim.assembly, sim.lo, sim.hi, sim.periodic, sim.walls, cfg.to_dict(),
                          {}, log, st, cfg.seed)
 

@@ -10,11 +10,20 @@ Steps (see :func:`pluviate`):
    the floor, as tall as needed for the bounding spheres (or the grains
    themselves) to fill ``release_fraction`` of it.
 2. They fall under gravity, buoyancy and drag, collide and rotate.
-3. Every ``check_interval`` steps the state is logged; the run stops when the
+3. Every ``check_interval`` steps the state is logged; the run stops when
+   *every grain is at rest on the bed* (:func:`grain_motion`: each grain touches
+   a grain or a wall and moves at less than ``speed_ratio`` of its own reference
+   speed, its terminal settling speed or sqrt(g d) when dry), the
    unbalanced-force ratio (mean net force on a grain, drag excluded, over the
-   mean contact force) and the kinetic energy (relative to all grains moving
-   at their terminal speed, or at sqrt(g d) when dry) are both below their
-   thresholds, or when ``max_time`` is reached (then ``settled`` is False).
+   mean contact force) and the kinetic energy (relative to all grains moving at
+   their reference speed) are below their thresholds, or when ``max_time`` is
+   reached (then ``settled`` is False and :attr:`PluviationResult.motion` names
+   the grains still moving).
+
+The per-grain test is what holds for a polydisperse bed: a grain falling at its
+terminal speed feels no net force, and the kinetic energy of all grains is
+dominated by the largest ones (a grain's terminal kinetic energy grows as d^7
+in Stokes flow), so neither sum sees fine grains still in the water column.
 """
 from __future__ import annotations
 
@@ -32,7 +41,7 @@ from .sampling import sample_grains
 from .simulation import Settings, Simulation, Walls
 
 __all__ = ["release_assembly", "make_simulation", "pluviate", "PluviationResult", "PackStats", "pack_stats",
-           "packing_stats"]
+           "packing_stats", "reference_speeds", "grain_motion", "GrainMotion"]
 
 
 def _rsa(radii, lo, hi, periodic, rng, max_tries=2000):
@@ -224,14 +233,149 @@ def make_simulation(cfg: PackConfig, asm: Assembly, zone_top: float) -> Simulati
     return Simulation(asm, walls, lo=lo, hi=hi, periodic=per, settings=settings)
 
 
-def _reference_ke(sim: Simulation, cfg: PackConfig) -> float:
+def reference_speeds(sim: Simulation, cfg: PackConfig) -> np.ndarray:
+    """Each grain's own reference speed for the stop test.
+
+    Parameters
+    ----------
+    sim : Simulation
+        The engine (its grains' submerged weights and drag diameters).
+    cfg : PackConfig
+        Gravity and the fluid.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The grain's terminal settling speed in the fluid (Stokes drag with the
+        Schiller-Naumann correction, :func:`~voxperm.dem.measure.terminal_velocity`),
+        or sqrt(g d) of its volume-equivalent diameter when dry (m/s).
+    """
     d = sim.drag_d
     g = cfg.gravity
     if cfg.fluid is not None:
-        v = terminal_velocity(sim.weight * g, d, cfg.fluid.density, cfg.fluid.viscosity)
+        return np.asarray(terminal_velocity(sim.weight * g, d, cfg.fluid.density, cfg.fluid.viscosity), float)
+    return np.sqrt(g * d)
+
+
+def _reference_ke(sim: Simulation, v_ref: np.ndarray) -> float:
+    return float(np.sum(0.5 * sim.mass * v_ref * v_ref))
+
+
+@dataclass
+class GrainMotion:
+    """Which grains are at rest on the bed (:func:`grain_motion`).
+
+    Attributes
+    ----------
+    speed_ratio : ndarray, shape (N,)
+        Each grain's rate of height change over the last check interval, over
+        its own reference speed (:func:`reference_speeds`): 1 for a grain
+        falling at its terminal speed, ``inf`` before a first interval.
+    in_contact : ndarray of bool, shape (N,)
+        The grain touches another grain or a wall.
+    moving : ndarray of bool, shape (N,)
+        Free grains inside the box that are not at rest: out of contact, or
+        sinking or rising at ``speed_ratio`` or more.
+    height : ndarray, shape (N,)
+        Centre heights (m).
+    class_names : list of str
+        Of the grains (one per grain).
+    """
+
+    speed_ratio: np.ndarray
+    in_contact: np.ndarray
+    moving: np.ndarray
+    height: np.ndarray
+    class_names: list
+
+    @property
+    def n_moving(self) -> int:
+        """Number of grains still moving."""
+        return int(self.moving.sum())
+
+    def describe(self, limit: int = 5) -> str:
+        """One line naming the grains still moving (empty when none).
+
+        Parameters
+        ----------
+        limit : int
+            At most this many grains are named, highest first.
+
+        Returns
+        -------
+        str
+            Their number, classes and heights, and the first ``limit`` of them.
+        """
+        idx = np.flatnonzero(self.moving)
+        if len(idx) == 0:
+            return ""
+        idx = idx[np.argsort(-self.height[idx])]
+        free = int(np.sum(~self.in_contact[idx]))
+        names = sorted({self.class_names[i] for i in idx})
+        h = self.height[idx] * 1e6
+        shown = ", ".join(f"#{i} {self.class_names[i]} at z = {self.height[i] * 1e6:.1f} um, "
+                          f"height changing at {self.speed_ratio[i]:.2g} of its terminal speed"
+                          + ("" if self.in_contact[i] else ", no contact") for i in idx[:limit])
+        more = f", and {len(idx) - limit} more" if len(idx) > limit else ""
+        return (f"{len(idx)} grain{'s' if len(idx) > 1 else ''} still moving ({free} out of contact; "
+                f"classes {', '.join(names)}; heights {h.min():.1f}-{h.max():.1f} um): {shown}{more}")
+
+
+def grain_motion(sim: Simulation, v_ref: np.ndarray, speed_ratio: float, previous_height=None,
+                 interval: float = 0.0, pc=None, wc=None) -> GrainMotion:
+    """The per-grain stop test: is each grain at rest on the bed?
+
+    A grain is at rest when it touches a grain or a wall and its height
+    changed over the last check interval at less than ``speed_ratio`` times its
+    own reference speed (its terminal settling speed).  The height change,
+    not the instantaneous speed, is tested: a grain spinning or rattling in
+    its cage, or creeping sideways along a groove, does not change the bed's
+    height, while one still in the water column sinks at its terminal speed.
+    Fixed grains and grains that left the box (counted in
+    :attr:`PackStats.lost_particles`) are never counted as moving.
+
+    Parameters
+    ----------
+    sim : Simulation
+        The engine at its current state.
+    v_ref : ndarray, shape (N,)
+        Reference speeds (:func:`reference_speeds`).
+    speed_ratio : float
+        Threshold on (height change / interval) / reference speed.
+    previous_height : ndarray, shape (N,), optional
+        Centre heights at the start of the interval; None: no interval yet
+        (every free grain counts as moving).
+    interval : float
+        Simulated time since ``previous_height`` (s).
+    pc, wc : dict, optional
+        :meth:`~voxperm.dem.simulation.Simulation.pair_contacts` and
+        :meth:`~voxperm.dem.simulation.Simulation.wall_contacts`, when already
+        computed.
+
+    Returns
+    -------
+    GrainMotion
+    """
+    pc = sim.pair_contacts() if pc is None else pc
+    wc = sim.wall_contacts() if wc is None else wc
+    n = sim.n_bodies
+    touching = np.zeros(n, bool)
+    touching[pc["bi"]] = True
+    touching[pc["bj"]] = True
+    touching[wc["body"]] = True
+    z = sim.pos[:, 2].copy()
+    if previous_height is None or not interval > 0:
+        ratio = np.full(n, np.inf)
     else:
-        v = np.sqrt(g * d)
-    return float(np.sum(0.5 * sim.mass * v * v))
+        rate = np.abs(z - np.asarray(previous_height, float)) / interval
+        ratio = rate / np.where(v_ref > 0, v_ref, np.inf)
+    inside = z >= 0.0
+    for a in range(2):
+        if not sim.periodic[a]:
+            inside &= (sim.pos[:, a] >= sim.lo[a]) & (sim.pos[:, a] <= sim.hi[a])
+    moving = ~sim.fixed & inside & (~touching | ~(ratio < speed_ratio))
+    names = [sim.class_names[c] for c in sim.shape_class] if sim.class_names else [""] * n
+    return GrainMotion(speed_ratio=ratio, in_contact=touching, moving=moving, height=z, class_names=names)
 
 
 @dataclass
@@ -247,9 +391,13 @@ class PluviationResult:
     settled : bool
         Whether the stop criteria were met.
     log : list of dict
-        One record per check interval (energies, contacts, ratios).
+        One record per check interval (energies, contacts, ratios, grains still
+        moving).
     stats : PackStats
         :func:`pack_stats` of the final state, with ``settled`` and ``seed``.
+    motion : GrainMotion
+        The per-grain stop test at the last check; ``motion.describe()`` names
+        the grains still moving when the run did not settle.
     """
 
     assembly: Assembly
@@ -257,20 +405,30 @@ class PluviationResult:
     settled: bool
     log: list = field(default_factory=list)
     stats: PackStats | None = None
+    motion: GrainMotion | None = None
 
 
-def _log_line(sim, ke_ref, wall_s):
+def _log_line(sim, cfg, v_ref, ke_ref, wall_s, previous_height, interval):
     pc = sim.pair_contacts()
     wc = sim.wall_contacts()
     e = sim.energy(pc, wc)
+    mo = grain_motion(sim, v_ref, cfg.speed_ratio, previous_height, interval, pc, wc)
     ratio = pc["overlap"] / np.minimum(sim.prad[pc["i"]], sim.prad[pc["j"]])
-    return dict(step=int(sim.step), time=float(sim.t), dt=float(sim.dt), wall_seconds=float(wall_s),
+    line = dict(step=int(sim.step), time=float(sim.t), dt=float(sim.dt), wall_seconds=float(wall_s),
                 kinetic=e["kinetic"], elastic=e["elastic"], potential=e["potential"],
                 kinetic_ratio=e["kinetic"] / ke_ref if ke_ref > 0 else 0.0,
                 contacts=int(len(pc["i"]) + len(wc["pebble"])),
                 unbalanced_ratio=float(sim.unbalanced_force_ratio(pc, wc)),
                 coordination_number=float(sim.coordination_number(pc=pc)),
-                max_overlap_ratio=float(ratio.max()) if len(ratio) else 0.0)
+                max_overlap_ratio=float(ratio.max()) if len(ratio) else 0.0,
+                moving_grains=mo.n_moving,
+                max_speed_ratio=float(np.max(mo.speed_ratio, initial=0.0, where=np.isfinite(mo.speed_ratio))))
+    return line, mo
+
+
+def _at_rest(line, cfg) -> bool:
+    return (line["moving_grains"] == 0 and line["unbalanced_ratio"] < cfg.unbalanced_ratio
+            and line["kinetic_ratio"] < cfg.kinetic_ratio)
 
 
 @dataclass
@@ -298,6 +456,9 @@ class PackStats:
         Of the grains, when settling through a fluid.
     settled : bool, optional
         Whether the stop criteria were met (pluviations).
+    moving_grains : int, optional
+        Grains not at rest on the bed at the last check (pluviations,
+        :func:`grain_motion`).
     seed : int, optional
     """
 
@@ -321,6 +482,7 @@ class PackStats:
     stokes_number: float | None = None
     terminal_velocity_m_s: float | None = None
     settled: bool | None = None
+    moving_grains: int | None = None
     seed: int | None = None
 
     def to_dict(self) -> dict:
@@ -451,16 +613,21 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
     log: list = []
     sim = None
     wall0 = 0.0
+    z_prev, t_prev = None, 0.0
     if resume and checkpoint is not None:
         ck = read_checkpoint(checkpoint, cfg)
         if ck is not None:
             asm, zone_top, state, log, wall0 = ck
             sim = make_simulation(cfg, asm, zone_top)
             sim.set_state(state)
+            if "check_height" in state:           # the per-grain stop test's last heights
+                z_prev, t_prev = np.array(state["check_height"]), float(state["check_time"])
     if sim is None:
         asm, zone_top = release_assembly(cfg)
         sim = make_simulation(cfg, asm, zone_top)
-    ke_ref = _reference_ke(sim, cfg)
+    v_ref = reference_speeds(sim, cfg)
+    ke_ref = _reference_ke(sim, v_ref)
+    motion = None
     bar = None
     if progress:
         from tqdm import tqdm
@@ -474,18 +641,21 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
         while sim.t < cfg.max_time:
             t0 = sim.t
             sim.run(cfg.check_interval)
-            line = _log_line(sim, ke_ref, wall0 + time.perf_counter() - t_start)
+            line, motion = _log_line(sim, cfg, v_ref, ke_ref, wall0 + time.perf_counter() - t_start,
+                                     z_prev, sim.t - t_prev)
+            z_prev, t_prev = motion.height, sim.t
             log.append(line)
             if bar is not None:
                 bar.update(min(sim.t, cfg.max_time) - min(t0, cfg.max_time))
                 bar.set_postfix(ub=f"{line['unbalanced_ratio']:.2g}", ke=f"{line['kinetic_ratio']:.2g}",
-                                Z=f"{line['coordination_number']:.2f}")
-            if line["unbalanced_ratio"] < cfg.unbalanced_ratio and line["kinetic_ratio"] < cfg.kinetic_ratio:
+                                moving=line["moving_grains"], Z=f"{line['coordination_number']:.2f}")
+            if _at_rest(line, cfg):
                 settled = True
                 break
             now = time.perf_counter()
             if checkpoint is not None and now - last_ck >= cfg.checkpoint_interval:
-                write_checkpoint(checkpoint, cfg, sim, log, wall0 + now - t_start)
+                write_checkpoint(checkpoint, cfg, sim, log, wall0 + now - t_start,
+                                 extra=dict(check_height=z_prev, check_time=t_prev))
                 last_ck = now
                 if on_checkpoint is not None:
                     on_checkpoint(sim, log)
@@ -494,8 +664,12 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
             bar.close()
     seconds = wall0 + time.perf_counter() - t_start
     if checkpoint is not None and not settled:
-        write_checkpoint(checkpoint, cfg, sim, log, seconds)
+        write_checkpoint(checkpoint, cfg, sim, log, seconds,
+                         extra=None if z_prev is None else dict(check_height=z_prev, check_time=t_prev))
+    if motion is None:
+        motion = grain_motion(sim, v_ref, cfg.speed_ratio, z_prev, sim.t - t_prev)
     stats = pack_stats(sim, cfg, seconds=seconds, steps=sim.step)
     stats.settled = settled
     stats.seed = cfg.seed
-    return PluviationResult(sim.assembly, sim, settled, log, stats)
+    stats.moving_grains = motion.n_moving
+    return PluviationResult(sim.assembly, sim, settled, log, stats, motion)

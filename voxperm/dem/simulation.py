@@ -250,6 +250,7 @@ class Simulation:
         S = self.settings.density_scaling
         self._asm = asm
         self.class_names = list(asm.class_names)
+        self.shape_class = np.asarray(asm.shape_class).copy()
         fl = self.settings.fluid
         rho_f = fl.density if fl else 0.0
         self.pos = asm.position.astype(float).copy()

@@ -61,7 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from ..dem.simulation import BlowUpError
-from ..errors import InputError, NumericalError
+from ..errors import InputError, NotSettledError, NumericalError
 from ..io.images import write_json
 from ..io.tomlfile import write_toml
 from .config import ConfigError, StudyConfig, load_study, read_toml
@@ -372,8 +372,9 @@ def _pack_and_image(study: StudyConfig, path: Path) -> dict:
     ckpt = path.with_name(path.stem + ".ckpt.h5")    # a stopped calibration resumes mid-bed
     res = pluviate(study.pack, progress=False, checkpoint=ckpt, resume=True)
     if not res.settled:
-        raise NumericalError(f"the pluviation of {path.name} did not settle within max_time; "
-                             "raise [stop] max_time")
+        raise NotSettledError(f"the pluviation of {path.name} did not settle within [stop] max_time = "
+                              f"{study.pack.max_time:g} s simulated ({res.motion.describe(limit=3)}); "
+                              f"raise it and rerun (the bed goes on from {ckpt.name})")
     s = res.simulation
     write_packing(path, res.assembly, s.lo, s.hi, s.periodic, s.walls, study.pack.to_dict(),
                   res.stats, res.log, seed=study.pack.seed)

@@ -401,7 +401,8 @@ def _packing_step(out, cfg, progress, log):
         f"{time.perf_counter() - t:.0f} s")
     if not res.settled:                  # pluviate left its last state in the checkpoint
         raise NotSettledError(f"the pluviation did not settle within [stop] max_time = "
-                              f"{cfg.pack.max_time:g} s simulated; raise it in the config and "
+                              f"{cfg.pack.max_time:g} s simulated ({res.motion.describe(limit=3)}); "
+                              f"raise it in the config and "
                               f"rerun with `resume` (it continues from {ckpt.name})")
     write_packing(pack_path, res.assembly, s.lo, s.hi, s.periodic, s.walls,
                   cfg.pack.to_dict(), res.stats, res.log, seed=cfg.pack.seed)
