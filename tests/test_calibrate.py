@@ -212,7 +212,10 @@ def test_compression_fit_recovers_a_known_modulus(tmp_path, capsys):
     # the fit, started from the bracket [2.5, 50] GPa, must find E0 within 10 %.
     # The summed change goes roughly as E^(-2/3); one 300-grain bed scatters by
     # 10-15 % between moduli 2 % apart (measured: rearrangement events), which
-    # the power-law fit over the runs and two beds average.
+    # the power-law fit over the runs and three beds average.  Two beds were too
+    # few once the beds settled fully (the per-grain stop test): their mean change
+    # to 8 MPa was flat from 11.3 to 12.7 GPa (-0.0324 to -0.0309) and the fit gave
+    # 13.5 GPa; three beds give 10.4 GPa (measured).
     from voxperm.dem.compaction import CompactionConfig, compact
     from voxperm.dem.packing import write_packing
     from voxperm.dem.pluviation import pluviate
@@ -220,7 +223,7 @@ def test_compression_fit_recovers_a_known_modulus(tmp_path, capsys):
     e0 = 1e10
     st = load_study(_config(tmp_path, "porosity = 0.4\n", quick=QUICK_SMALL), quick=True)
     curves = []
-    for seed in (1, 2):          # the mean curve of the two beds the fit uses
+    for seed in (1, 2, 3):       # the mean curve of the three beds the fit uses
         pack = replace(st.pack, seed=seed)
         res = pluviate(pack, progress=False)
         s = res.simulation
@@ -236,7 +239,7 @@ def test_compression_fit_recovers_a_known_modulus(tmp_path, capsys):
             f.write(f"{stress},{phi}\n")
     cfg = _config(tmp_path, """\
         compression = "curve.csv"
-        seeds = [1, 2]
+        seeds = [1, 2, 3]
         fit = "youngs_modulus"
         fit_range = [2.5e9, 5e10]
         compression_tolerance = 0.15
@@ -315,3 +318,18 @@ def test_a_bed_stopped_mid_pluviation_resumes_from_its_checkpoint(tmp_path):
     assert straight.settled and rec["steps"] == straight.stats.steps > early.stats.steps
     np.testing.assert_array_equal(read_packing(path).assembly.position,
                                   straight.simulation.assembly.position)
+
+
+def test_an_unsettled_calibration_bed_is_not_settled_error(tmp_path):
+    """A calibration bed that does not settle stops as ``voxperm pack`` and ``voxperm study`` do
+    (NotSettledError, exit 4, the grains still moving named), not as a numerical failure."""
+    from voxperm.errors import NotSettledError
+    from voxperm.study.calibrate import _pack_and_image
+
+    study = load_study(HOMOGENEOUS, quick=True)
+    study = replace(study, pack=replace(study.pack.with_overrides(n_particles=60, max_time=0.02),
+                                        check_interval=200))
+    with pytest.raises(NotSettledError, match="grains still moving") as e:
+        _pack_and_image(study, tmp_path / "bed.h5")
+    assert e.value.exit_code == 4
+    assert (tmp_path / "bed.ckpt.h5").exists() and not (tmp_path / "bed.h5").exists()

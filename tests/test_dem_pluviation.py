@@ -106,8 +106,11 @@ def test_extreme_size_and_aspect_ratio():
         GrainClass("needle", 0.2, Distribution("fixed", value=4e-6), "ellipsoid",
                    Distribution("fixed", value=0.1), Distribution("fixed", value=1.0), n_pebbles=10),
     )
+    # The small grains sink at 3.6 um/s, so they are still in flight when the run
+    # ends (the per-grain stop test does not call the bed settled): what is
+    # tested is that the walls hold every grain while they collide.
     cfg = PackConfig(n_particles=200, classes=classes, box_size=(45e-6, 45e-6), release_height=5e-6,
-                     check_interval=1000, max_time=3.0)
+                     check_interval=1000, max_time=1.5)
     res = pluviate(cfg, progress=False)
     assert res.stats.lost_particles == 0
     xyzr = res.assembly.spheres_xyzr()
