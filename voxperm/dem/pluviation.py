@@ -12,8 +12,9 @@ Steps (see :func:`pluviate`):
 2. They fall under gravity, buoyancy and drag, collide and rotate.
 3. Every ``check_interval`` steps the state is logged; the run stops when
    *every grain is at rest on the bed* (:func:`grain_motion`: each grain touches
-   a grain or a wall and moves at less than ``speed_ratio`` of its own reference
-   speed, its terminal settling speed or sqrt(g d) when dry), the
+   a grain or a wall and its height changed over the last check interval at
+   less than ``speed_ratio`` of its own reference speed, its terminal settling
+   speed or sqrt(g d) when dry), the
    unbalanced-force ratio (mean net force on a grain, drag excluded, over the
    mean contact force) and the kinetic energy (relative to all grains moving at
    their reference speed) are below their thresholds, or when ``max_time`` is
