@@ -44,6 +44,9 @@ def register(sub) -> None:
                    help="linear solver: voxperm's own (default) or PETSc's (make mpi installs it)")
     s.add_argument("--petsc-options", metavar="OPTS",
                    help='PETSc options for --backend petsc, e.g. "-ksp_monitor" (PETSC_OPTIONS works too)')
+    s.add_argument("--memory-limit", metavar="SIZE",
+                   help="refuse a solve estimated to need more (e.g. 8G; default: the machine's available "
+                        "memory; 'none': no check)")
     s.add_argument("--json", help="write the result as JSON to this file")
     s.add_argument("--fields", help="write velocity and pressure to OUT.h5 or OUT.vti")
     s.add_argument("--resume", action="store_true",
@@ -111,6 +114,7 @@ def _cmd_solve(args):
               progress=not args.quiet, backend=args.backend, petsc_options=args.petsc_options)
     if args.refine and args.refine > 1 and args.fields:
         raise InputError("--fields cannot be combined with --refine: solve once to write fields")
+    _check_memory(im.pore, args)
     res, fields = solve_axes(im.pore, im.voxel_size, axes_of(args.axis), refine=args.refine,
                              checkpoint=args.json, resume=args.resume,
                              return_fields=bool(args.fields), source=im.source, log=print, **kw)
@@ -121,6 +125,24 @@ def _cmd_solve(args):
         for p in write_fields(args.fields, im.pore, im.voxel_size, fields, im.origin):
             print(f"fields written to {p}")
     return 0
+
+
+def _check_memory(pore, args):
+    """Print the memory estimate of the solve and refuse it (exit 2) above the limit."""
+    from ..stokes.memory import available_memory, check_memory, estimate_memory, parse_size
+
+    if args.refine and args.refine > 1:
+        return                       # the refined images are larger; each level is its own solve
+    est = estimate_memory(pore, axis=args.axis, bc=args.bc)
+    if args.memory_limit is None:
+        limit, source = available_memory(), "the machine's available memory"
+    elif str(args.memory_limit).lower() == "none":
+        limit, source = None, ""
+    else:
+        limit, source = parse_size(args.memory_limit), "--memory-limit"
+    check_memory(est, limit, source)
+    if not args.quiet:
+        print(f"the solve {est.describe()}" + ("" if limit is None else f"; limit {limit / 1e9:.3g} GB"))
 
 
 def _cmd_solve_petsc(args):
@@ -229,6 +251,11 @@ def _cmd_info(args):
         print(f"axis {a}     percolates {'yes' if s.percolates else 'no ':3}  "
               f"connected porosity {s.connected_porosity:.5f} ({args.bc})")
         out["axes"][a] = {"percolates": s.percolates, "connected_porosity": s.connected_porosity}
+    from ..stokes.memory import estimate_memory
+
+    est = estimate_memory(im.pore, axis="all", bc=args.bc)
+    print(f"memory     a serial solve {est.describe()}")
+    out["solve_memory_bytes"] = est.bytes
     if args.json:
         write_json(args.json, out)
     return 0

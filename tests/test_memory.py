@@ -1,0 +1,65 @@
+"""The memory estimate of a solve, and the refusal of a solve that will not fit."""
+import json
+
+import numpy as np
+import pytest
+
+from voxperm.cli import main
+from voxperm.errors import InputError
+from voxperm.porespace import flowing_fluid, percolating_fluid_periodic
+from voxperm.stokes.mac import assemble
+from voxperm.stokes.memory import COEFFICIENTS, check_memory, estimate_memory, parse_size
+
+SAMPLE = "data/sample_spheres.h5"
+
+
+@pytest.mark.parametrize("bc", ["walls", "periodic"])
+def test_unknowns_are_those_of_the_assembled_system(bc):
+    # the count the model is applied to is the size of the system the solver builds
+    rng = np.random.default_rng(3)
+    pore = rng.random((14, 12, 10)) < 0.7
+    for axis in range(3):
+        fluid = percolating_fluid_periodic(pore) if bc == "periodic" else flowing_fluid(pore, axis)
+        ref = assemble(fluid, bc=bc, axis=None if bc == "periodic" else axis)
+        est = estimate_memory(pore, axis=axis, bc=bc)
+        assert est.dofs == ref.dofs
+        base, per_dof, per_voxel = COEFFICIENTS["assembled"]
+        assert est.bytes == int(base + per_dof * ref.dofs + per_voxel * pore.size)
+
+
+def test_all_axes_take_the_largest_system():
+    pore = np.ones((8, 6, 4), bool)
+    one = {a: estimate_memory(pore, axis=a).dofs for a in "xyz"}
+    est = estimate_memory(pore, axis="all")
+    assert est.dofs == max(one.values()) and est.axis == max(one, key=one.get)
+
+
+def test_parse_size():
+    assert parse_size("8G") == 8_000_000_000
+    assert parse_size("512MB") == 512_000_000
+    assert parse_size("1.5GiB") == int(1.5 * 2 ** 30)
+    assert parse_size("2e9") == 2_000_000_000
+    for bad in ("lots", "-1G", "8Q", "0"):
+        with pytest.raises(InputError, match="memory size"):
+            parse_size(bad)
+
+
+def test_check_memory_refuses_with_the_estimate():
+    est = estimate_memory(np.ones((10, 10, 10), bool), axis=0)
+    check_memory(est, None)
+    check_memory(est, est.bytes)
+    with pytest.raises(InputError, match=r"needs about .* GB .* more than .*--memory-limit"):
+        check_memory(est, est.bytes - 1, "--memory-limit")
+
+
+def test_solve_refuses_an_image_above_the_limit(capsys):
+    assert main(["solve", SAMPLE, "--axis", "z", "--memory-limit", "100M", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "needs about 0.59 GB" in err and "--memory-limit" in err and err.count("\n") == 1
+
+
+def test_info_reports_the_estimate(tmp_path, capsys):
+    out = tmp_path / "info.json"
+    assert main(["info", SAMPLE, "--json", str(out)]) == 0
+    assert "a serial solve needs about" in capsys.readouterr().out
+    assert json.loads(out.read_text())["solve_memory_bytes"] > 2e8

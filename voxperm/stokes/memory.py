@@ -1,0 +1,209 @@
+"""How much memory a serial solve will need, known before it starts.
+
+:func:`estimate_memory` counts the unknowns of the connected pore space (the
+face velocities and pressures the solve will hold) and applies a model of the
+peak resident memory of the whole process, measured with ``/usr/bin/time -v``
+on this project's reference machine (see ``COEFFICIENTS``).  :func:`check_memory`
+refuses a solve that will not fit, so it fails at once with the estimate
+instead of being killed by the kernel half-way.
+
+Examples
+--------
+>>> import numpy as np
+>>> est = estimate_memory(np.ones((20, 20, 20), bool), axis=2)
+>>> est.dofs, est.bytes > 200e6      # 8000 pressures, 21 x 20 x 20 + 2 x 19 x 20 x 20 faces
+(31600, True)
+>>> parse_size("1.5G")
+1500000000
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..porespace import AXES, axis_index, flowing_fluid, percolating_fluid_periodic
+from .mac import face_sides, pressure_unknowns
+
+__all__ = ["MemoryEstimate", "estimate_memory", "available_memory", "check_memory", "parse_size",
+           "COEFFICIENTS"]
+
+COEFFICIENTS = {"assembled": (2.2e8, 1010.0, 0.0)}
+"""Peak resident memory of a serial solve (``permeability``, walls or periodic,
+one axis) as ``base + per_dof * dofs + per_voxel * voxels`` bytes, by solver.
+
+Measured on the 2-core, 24 GB reference machine with ``/usr/bin/time -v`` on
+dense random sphere packs (porosity 0.40 and 0.55, 64^3 to 128^3, walls and
+periodic) and the Berea sample (200^3, porosity 0.20): 877-1006 bytes per
+unknown above 220 MB; the model takes the largest, so it over-estimates by up to
+13 % (docs/performance.md).  The per-unknown term is the FGMRES basis in
+float32, the AMG hierarchies and the CSR blocks the preconditioner keeps; the
+base is the interpreter with numpy, scipy, pyamg and numba's compiled kernels."""
+
+
+@dataclass
+class MemoryEstimate:
+    """The memory a solve is expected to need.
+
+    Attributes
+    ----------
+    bytes : int
+        Peak resident memory of the whole process (the largest over the axes).
+    dofs : int
+        Unknowns of the largest axis' system (face velocities and pressures).
+    voxels : int
+        Voxels of the image.
+    axis : str
+        The axis of the largest system.
+    solver : str
+        The solver the model is of.
+    """
+
+    bytes: int
+    dofs: int
+    voxels: int
+    axis: str
+    solver: str = "assembled"
+
+    @property
+    def gb(self) -> float:
+        """:attr:`bytes` in GB (1e9 bytes)."""
+        return self.bytes / 1e9
+
+    def describe(self) -> str:
+        """One line: "needs about X GB (N unknowns along A, S solver)".
+
+        Returns
+        -------
+        str
+        """
+        return (f"needs about {self.gb:.2g} GB ({self.dofs:,} unknowns along {self.axis}, "
+                f"{self.solver} solver)")
+
+
+def _dofs(pore, axis, bc) -> int:
+    periodic = bc == "periodic"
+    fluid = percolating_fluid_periodic(pore) if periodic else flowing_fluid(pore, axis)
+    if not fluid.any():
+        return 0
+    n = pressure_unknowns(fluid, periodic)[1]     # periodic: one pinned pressure per cluster
+    for d in range(3):
+        lo, hi = face_sides(fluid, d, periodic, None if periodic else axis)
+        n += int(np.count_nonzero(lo & hi))
+    return n
+
+
+def estimate_memory(pore: np.ndarray, axis="z", bc: str = "walls", solver: str = "assembled") -> MemoryEstimate:
+    """Estimate the peak memory of a serial solve of ``pore``.
+
+    Parameters
+    ----------
+    pore : (nx, ny, nz) bool ndarray
+        True = pore.
+    axis : str or int or sequence
+        Flow axis (axes: the largest system counts; the axes are solved one
+        after another).  ``'all'`` for x, y and z.
+    bc : {'walls', 'periodic'}
+        Boundary condition.
+    solver : str
+        Key of :data:`COEFFICIENTS`.
+
+    Returns
+    -------
+    MemoryEstimate
+
+    Raises
+    ------
+    InputError
+        For a solver without a memory model.
+    """
+    if solver not in COEFFICIENTS:
+        raise InputError(f"no memory model for solver {solver!r}: use one of {sorted(COEFFICIENTS)}")
+    pore = np.asarray(pore, bool)
+    if axis == "all":
+        axes = list(AXES)
+    elif isinstance(axis, (list, tuple)):
+        axes = list(axis)
+    else:
+        axes = [axis]
+    if bc == "periodic":                       # one system serves every forcing direction
+        axes = axes[:1]
+    best = None
+    for a in axes:
+        i = axis_index(a)
+        n = _dofs(pore, i, bc)
+        if best is None or n > best[0]:
+            best = (n, AXES[i])
+    base, per_dof, per_voxel = COEFFICIENTS[solver]
+    nbytes = base + per_dof * best[0] + per_voxel * pore.size
+    return MemoryEstimate(bytes=int(nbytes), dofs=best[0], voxels=int(pore.size), axis=best[1], solver=solver)
+
+
+def available_memory() -> int | None:
+    """Memory the kernel says is available to a new process (``MemAvailable``), in bytes.
+
+    Returns
+    -------
+    int or None
+        None where ``/proc/meminfo`` does not tell.
+    """
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
+_UNITS = {"": 1, "B": 1, "K": 1e3, "KB": 1e3, "M": 1e6, "MB": 1e6, "G": 1e9, "GB": 1e9, "T": 1e12, "TB": 1e12,
+          "KIB": 2 ** 10, "MIB": 2 ** 20, "GIB": 2 ** 30, "TIB": 2 ** 40}
+
+
+def parse_size(text: str) -> int:
+    """A memory size such as ``"8G"``, ``"512MB"``, ``"1.5GiB"`` or ``"2e9"``, in bytes.
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    InputError
+        For anything else.
+    """
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*([A-Za-z]*)\s*", str(text))
+    unit = m.group(2).upper() if m else None
+    if m is None or unit not in _UNITS or float(m.group(1)) <= 0:
+        raise InputError(f"memory size {text!r} not understood: give a positive number with K, M, G or T "
+                         "(e.g. 8G, 512MB, 1.5GiB)")
+    return int(float(m.group(1)) * _UNITS[unit])
+
+
+def check_memory(estimate: MemoryEstimate, limit: int | None, source: str = "the machine's available memory"):
+    """Refuse a solve whose estimate exceeds ``limit``.
+
+    Parameters
+    ----------
+    estimate : MemoryEstimate
+    limit : int or None
+        Bytes; None: no check.
+    source : str
+        What the limit is, for the message.
+
+    Raises
+    ------
+    InputError
+        Naming the estimate, the limit and the ways out.
+    """
+    if limit is not None and estimate.bytes > limit:
+        raise InputError(f"the solve {estimate.describe()}, more than {limit / 1e9:.2g} GB ({source}): "
+                         "solve a sub-volume of the image, run --backend petsc on more ranks or machines, "
+                         "or raise --memory-limit")
