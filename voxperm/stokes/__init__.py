@@ -1,6 +1,8 @@
 """Voxel Stokes solver: MAC finite differences and Darcy permeability.
 
 * :mod:`voxperm.stokes.mac` -- the staggered-grid stencil and boundary conditions
+* :mod:`voxperm.stokes.operators` -- the same stencil applied matrix-free
+* :mod:`voxperm.stokes.memory` -- the memory a solve will need, before it starts
 * :mod:`voxperm.stokes.precond` -- AMG block preconditioners
 * :mod:`voxperm.stokes.solver` -- Krylov solve and convergence reporting
 * :mod:`voxperm.stokes.permeability` -- permeability in physical units
