@@ -27,6 +27,7 @@ from .errors import InputError
 __all__ = [
     "AXES",
     "axis_index",
+    "axis_indices",
     "flowing_fluid",
     "percolating_fluid_periodic",
     "PoreSpaceSummary",
@@ -63,6 +64,35 @@ def axis_index(axis) -> int:
     if isinstance(axis, str) and axis.lower() in AXES:
         return AXES.index(axis.lower())
     raise InputError(f"unknown axis {axis!r}: use one of 'x', 'y', 'z' (array axes 0, 1, 2)")
+
+
+def axis_indices(axis) -> list:
+    """The array axes of one axis, a sequence of axes, or ``'all'``.
+
+    Parameters
+    ----------
+    axis : str or int or sequence
+        ``'all'`` for x, y and z; otherwise as :func:`axis_index`, or a list of such.
+
+    Returns
+    -------
+    list of int
+
+    Raises
+    ------
+    InputError
+        For an unknown axis.
+
+    Examples
+    --------
+    >>> axis_indices("all"), axis_indices(["z", 0]), axis_indices("y")
+    ([0, 1, 2], [2, 0], [1])
+    """
+    if isinstance(axis, str) and axis.lower() == "all":
+        return [0, 1, 2]
+    if isinstance(axis, (list, tuple)):
+        return [axis_index(a) for a in axis]
+    return [axis_index(axis)]
 
 
 def flowing_fluid(pore: np.ndarray, axis) -> np.ndarray:

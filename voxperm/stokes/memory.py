@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..porespace import AXES, axis_index, flowing_fluid, percolating_fluid_periodic
+from ..porespace import AXES, axis_indices, flowing_fluid, percolating_fluid_periodic
 from .mac import face_sides, pressure_unknowns
 
 __all__ = ["MemoryEstimate", "estimate_memory", "available_memory", "check_memory", "parse_size",
@@ -122,17 +122,11 @@ def estimate_memory(pore: np.ndarray, axis="z", bc: str = "walls", solver: str =
     if solver not in COEFFICIENTS:
         raise InputError(f"no memory model for solver {solver!r}: use one of {sorted(COEFFICIENTS)}")
     pore = np.asarray(pore, bool)
-    if axis == "all":
-        axes = list(AXES)
-    elif isinstance(axis, (list, tuple)):
-        axes = list(axis)
-    else:
-        axes = [axis]
+    axes = axis_indices(axis)
     if bc == "periodic":                       # one system serves every forcing direction
         axes = axes[:1]
     best = None
-    for a in axes:
-        i = axis_index(a)
+    for i in axes:
         n = _dofs(pore, i, bc)
         if best is None or n > best[0]:
             best = (n, AXES[i])

@@ -23,12 +23,12 @@ import time
 import numpy as np
 
 from ..io.images import ImageError, check_pore, parse_voxel_size
-from ..porespace import AXES, flowing_fluid, percolating_fluid_periodic
+from ..porespace import AXES, axis_indices, flowing_fluid, percolating_fluid_periodic
 from ..errors import InputError
 from ..units import peak_memory_mb
 from .mac import assemble
 from .precond import precision_for
-from .results import (P_ATM, AxisResult, PermeabilityResult, Refinement, _axes_list, _check_positive, _drive,
+from .results import (P_ATM, AxisResult, PermeabilityResult, Refinement, _check_positive, _drive,
                       _Flow, thin_channel_fraction)
 from .solver import build_preconditioner, krylov_workspace, solve_system
 
@@ -112,7 +112,7 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
     mu = _check_positive(viscosity, "viscosity", "pass `viscosity` in Pa s, e.g. 1e-3 for water")
     _check_image(pore, bc, fluid)
     p_in, p_out, drive, rho = _drive(fluid, p_in, p_out, density)
-    axes = _axes_list(axis)
+    axes = axis_indices(axis)
     h_ref = min(vs)
     spacing = tuple(v / h_ref for v in vs)
     flow = _Flow(pore.shape, spacing, h_ref, bc, fluid, mu, rho, drive, p_out)

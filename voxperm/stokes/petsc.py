@@ -38,9 +38,9 @@ import numpy as np
 from ..errors import InputError, MissingDependencyError, VoxpermError
 from ..io.images import ImageError, check_pore, parse_voxel_size, write_json
 from ..io.slabs import image_layout, read_slab, split_layers
-from ..porespace import AXES
+from ..porespace import AXES, axis_indices
 from ..units import peak_memory_mb
-from .results import (_FINGERPRINT_KEYS, AxisResult, PermeabilityResult, _as_dict, _axes_list, _check_positive,
+from .results import (_FINGERPRINT_KEYS, AxisResult, PermeabilityResult, _as_dict, _check_positive,
                       _checkpointed, _drive, _Flow, permeability_tensor, thin_faces)
 from .slabs import Slab, SlabNumbering, connected_slab, ghost_layers, slab_rows
 from .solver import ConvergenceError, SolveInfo
@@ -269,7 +269,7 @@ def petsc_permeability(image, voxel_size=None, axis="z", bc: str = "walls", *,
     h_ref = min(vs)
     spacing = tuple(v / h_ref for v in vs)
     flow = _Flow(tuple(shape), spacing, h_ref, bc, fluid, mu, rho, drive, p_out)
-    axes = [AXES[a] for a in _axes_list(axis)]
+    axes = [AXES[a] for a in axis_indices(axis)]
     settings = dict(bc=bc, fluid=fluid, p_in=p_in, p_out=p_out, viscosity=mu, density=density,
                     rtol=rtol, schur=None, wall=wall, backend="petsc")
     fp = slab_fingerprint(pore, mcomm, shape, vs, settings) if checkpoint is not None else None

@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from ..io.images import ImageError
-from ..porespace import axis_index
 from ..units import MILLIDARCY_M2
 from .mac import _shift
 
@@ -224,14 +223,6 @@ def _check_positive(value, name, fix):
     if not (np.isfinite(v) and v > 0):
         raise ImageError(f"{name} must be positive and finite, got {value!r}: {fix}")
     return v
-
-
-def _axes_list(axis):
-    if isinstance(axis, str) and axis.lower() == "all":
-        return [0, 1, 2]
-    if isinstance(axis, (list, tuple)):
-        return [axis_index(a) for a in axis]
-    return [axis_index(axis)]
 
 
 def _plane_fluxes(system, u, a):
