@@ -234,6 +234,15 @@ def make_simulation(cfg: PackConfig, asm: Assembly, zone_top: float) -> Simulati
     return Simulation(asm, walls, lo=lo, hi=hi, periodic=per, settings=settings)
 
 
+def _inside_box(sim: Simulation, floor: float) -> np.ndarray:
+    """Grains that did not leave the box: above ``floor``, and between the lateral walls."""
+    inside = sim.pos[:, 2] >= floor
+    for a in range(2):
+        if not sim.periodic[a]:
+            inside &= (sim.pos[:, a] >= sim.lo[a]) & (sim.pos[:, a] <= sim.hi[a])
+    return inside
+
+
 def reference_speeds(sim: Simulation, cfg: PackConfig) -> np.ndarray:
     """Each grain's own reference speed for the stop test.
 
@@ -279,14 +288,17 @@ class GrainMotion:
         sinking or rising at ``speed_ratio`` or more.
     height : ndarray, shape (N,)
         Centre heights (m).
+    class_index : ndarray of int, shape (N,)
+        Each grain's class.
     class_names : list of str
-        Of the grains (one per grain).
+        The names of the classes.
     """
 
     speed_ratio: np.ndarray
     in_contact: np.ndarray
     moving: np.ndarray
     height: np.ndarray
+    class_index: np.ndarray
     class_names: list
 
     @property
@@ -312,9 +324,10 @@ class GrainMotion:
             return ""
         idx = idx[np.argsort(-self.height[idx])]
         free = int(np.sum(~self.in_contact[idx]))
-        names = sorted({self.class_names[i] for i in idx})
+        name = [self.class_names[c] if c < len(self.class_names) else "" for c in self.class_index]
+        names = sorted({name[i] for i in idx})
         h = self.height[idx] * 1e6
-        shown = ", ".join(f"#{i} {self.class_names[i]} at z = {self.height[i] * 1e6:.1f} um, "
+        shown = ", ".join(f"#{i} {name[i]} at z = {self.height[i] * 1e6:.1f} um, "
                           f"height changing at {self.speed_ratio[i]:.2g} of its terminal speed"
                           + ("" if self.in_contact[i] else ", no contact") for i in idx[:limit])
         more = f", and {len(idx) - limit} more" if len(idx) > limit else ""
@@ -370,13 +383,9 @@ def grain_motion(sim: Simulation, v_ref: np.ndarray, speed_ratio: float, previou
     else:
         rate = np.abs(z - np.asarray(previous_height, float)) / interval
         ratio = rate / np.where(v_ref > 0, v_ref, np.inf)
-    inside = z >= 0.0
-    for a in range(2):
-        if not sim.periodic[a]:
-            inside &= (sim.pos[:, a] >= sim.lo[a]) & (sim.pos[:, a] <= sim.hi[a])
-    moving = ~sim.fixed & inside & (~touching | ~(ratio < speed_ratio))
-    names = [sim.class_names[c] for c in sim.shape_class] if sim.class_names else [""] * n
-    return GrainMotion(speed_ratio=ratio, in_contact=touching, moving=moving, height=z, class_names=names)
+    moving = ~sim.fixed & _inside_box(sim, 0.0) & (~touching | ~(ratio < speed_ratio))
+    return GrainMotion(speed_ratio=ratio, in_contact=touching, moving=moving, height=z,
+                       class_index=sim.shape_class, class_names=list(sim.class_names))
 
 
 @dataclass
@@ -529,12 +538,7 @@ def pack_stats(sim: Simulation, cfg: PackConfig | None = None, seconds=None, ste
     pc = sim.pair_contacts()
     max_ov = float((pc["overlap"] / np.minimum(sim.prad[pc["i"]], sim.prad[pc["j"]])).max()) \
         if len(pc["i"]) else 0.0
-    # grains that left the box through a wall
-    inside = np.ones(sim.n_bodies, bool)
-    for a in range(2):
-        if not sim.periodic[a]:
-            inside &= (sim.pos[:, a] >= lo[a]) & (sim.pos[:, a] <= hi[a])
-    inside &= sim.pos[:, 2] >= lo[2]
+    inside = _inside_box(sim, lo[2])          # the others left the box through a wall
     st = PackStats(n_particles=int(sim.n_bodies), n_pebbles=int(len(sim.prad)),
                    class_counts={n: int(c) for n, c in zip(names, counts)},
                    coordination_number=float(sim.coordination_number()),
@@ -550,7 +554,7 @@ def pack_stats(sim: Simulation, cfg: PackConfig | None = None, seconds=None, ste
             st.particle_steps_per_second = float(sim.n_bodies * steps / max(seconds, 1e-12))
     if cfg is not None and cfg.fluid is not None:
         d = sim.drag_d
-        v = terminal_velocity(sim.weight * cfg.gravity, d, cfg.fluid.density, cfg.fluid.viscosity)
+        v = reference_speeds(sim, cfg)
         tau = sim.mass / (3 * np.pi * cfg.fluid.viscosity * d)
         st.stokes_number = float(np.max(tau * v / d))
         st.terminal_velocity_m_s = float(np.mean(v))
@@ -638,6 +642,9 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
     t_start = time.perf_counter()
     last_ck = t_start
     settled = False
+    def stop_state():             # the per-grain stop test's last heights, for a resume
+        return None if z_prev is None else dict(check_height=z_prev, check_time=t_prev)
+
     try:
         while sim.t < cfg.max_time:
             t0 = sim.t
@@ -655,8 +662,7 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
                 break
             now = time.perf_counter()
             if checkpoint is not None and now - last_ck >= cfg.checkpoint_interval:
-                write_checkpoint(checkpoint, cfg, sim, log, wall0 + now - t_start,
-                                 extra=dict(check_height=z_prev, check_time=t_prev))
+                write_checkpoint(checkpoint, cfg, sim, log, wall0 + now - t_start, extra=stop_state())
                 last_ck = now
                 if on_checkpoint is not None:
                     on_checkpoint(sim, log)
@@ -665,8 +671,7 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
             bar.close()
     seconds = wall0 + time.perf_counter() - t_start
     if checkpoint is not None and not settled:
-        write_checkpoint(checkpoint, cfg, sim, log, seconds,
-                         extra=None if z_prev is None else dict(check_height=z_prev, check_time=t_prev))
+        write_checkpoint(checkpoint, cfg, sim, log, seconds, extra=stop_state())
     if motion is None:
         motion = grain_motion(sim, v_ref, cfg.speed_ratio, z_prev, sim.t - t_prev)
     stats = pack_stats(sim, cfg, seconds=seconds, steps=sim.step)
