@@ -17,6 +17,26 @@ HALF_CELL = 1 << 12
 """Code bit of a velocity unknown with a half control volume (inlet/outlet face)."""
 
 
+@nb.njit(cache=True, inline="always")
+def _padded(i0, i1, i2, n1, n2):
+    """Flat index of grid point ``(i0, i1, i2)`` in its one-cell padded copy (interior shape ``(., n1, n2)``)."""
+    return ((i0 + 1) * (n1 + 2) + (i1 + 1)) * (n2 + 2) + (i2 + 1)
+
+
+@nb.njit(cache=True, inline="always")
+def _face_gradient(pidp, pstride, i0, i1, i2, d, g, p):
+    """``g (p_above - p_below)`` of the face at face-grid position ``(i0, i1, i2)`` of component ``d``."""
+    pq = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (i2 + 1)
+    hi = pidp[pq]
+    lo = pidp[pq - pstride[d]]
+    v = 0.0
+    if hi >= 0:
+        v += g * p[hi]
+    if lo >= 0:
+        v -= g * p[lo]
+    return v
+
+
 @nb.njit(parallel=True, cache=True)
 def face_codes(fshape, stride, fidp, lop, hip, d, axis, periodic, mirror, codes):
     """The 16-bit codes of the unknowns of component ``d`` (see the module doc).
@@ -30,7 +50,7 @@ def face_codes(fshape, stride, fidp, lop, hip, d, axis, periodic, mirror, codes)
     for i0 in nb.prange(n0):
         for i1 in range(n1):
             for i2 in range(n2):
-                q = ((i0 + 1) * (n1 + 2) + (i1 + 1)) * (n2 + 2) + (i2 + 1)
+                q = _padded(i0, i1, i2, n1, n2)
                 row = fidp[q]
                 if row < 0:
                     continue
@@ -74,7 +94,7 @@ def viscous_apply(fshape, stride, fidp, codes, coef_axes, d, x, out, diag_only, 
     for i0 in nb.prange(n0):
         for i1 in range(n1):
             for i2 in range(n2):
-                q = ((i0 + 1) * (n1 + 2) + (i1 + 1)) * (n2 + 2) + (i2 + 1)
+                q = _padded(i0, i1, i2, n1, n2)
                 row = fidp[q]
                 if row < 0:
                     continue
@@ -100,13 +120,7 @@ def viscous_apply(fshape, stride, fidp, codes, coef_axes, d, x, out, diag_only, 
                     continue
                 v = diag * x[row] - off
                 if grad:
-                    pq = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (i2 + 1)
-                    hi = pidp[pq]
-                    lo = pidp[pq - pstride[d]]
-                    if hi >= 0:
-                        v += g * p[hi]
-                    if lo >= 0:
-                        v -= g * p[lo]
+                    v += _face_gradient(pidp, pstride, i0, i1, i2, d, g, p)
                 out[row] = v
     return out
 
@@ -123,18 +137,11 @@ def gradient_apply(fshape, stride, fidp, pidp, pstride, g, d, p, out, accumulate
     for i0 in nb.prange(n0):
         for i1 in range(n1):
             for i2 in range(n2):
-                q = ((i0 + 1) * (n1 + 2) + (i1 + 1)) * (n2 + 2) + (i2 + 1)
+                q = _padded(i0, i1, i2, n1, n2)
                 row = fidp[q]
                 if row < 0:
                     continue
-                pq = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (i2 + 1)
-                hi = pidp[pq]
-                lo = pidp[pq - pstride[d]]
-                v = 0.0
-                if hi >= 0:
-                    v += g * p[hi]
-                if lo >= 0:
-                    v -= g * p[lo]
+                v = _face_gradient(pidp, pstride, i0, i1, i2, d, g, p)
                 out[row] = out[row] + v if accumulate else v
     return out
 
