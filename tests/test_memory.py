@@ -8,7 +8,7 @@ from voxperm.cli import main
 from voxperm.errors import InputError
 from voxperm.porespace import flowing_fluid, percolating_fluid_periodic
 from voxperm.stokes.mac import assemble
-from voxperm.stokes.memory import COEFFICIENTS, check_memory, estimate_memory, parse_size
+from voxperm.stokes.memory import COEFFICIENTS, available_memory, check_memory, estimate_memory, memory_limit, parse_size
 
 SAMPLE = "data/sample_spheres.h5"
 
@@ -42,6 +42,14 @@ def test_parse_size():
     for bad in ("lots", "-1G", "8Q", "0"):
         with pytest.raises(InputError, match="memory size"):
             parse_size(bad)
+
+
+def test_memory_limit_reads_what_the_user_asked_for():
+    assert memory_limit("8G") == (8_000_000_000, "--memory-limit")
+    assert memory_limit("none") == (None, "")
+    assert memory_limit(None) == (available_memory(), "the machine's available memory")
+    with pytest.raises(InputError, match="memory size"):
+        memory_limit("plenty")
 
 
 def test_check_memory_refuses_with_the_estimate():

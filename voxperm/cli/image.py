@@ -129,17 +129,12 @@ def _cmd_solve(args):
 
 def _check_memory(pore, args):
     """Print the memory estimate of the solve and refuse it (exit 2) above the limit."""
-    from ..stokes.memory import available_memory, check_memory, estimate_memory, parse_size
+    from ..stokes.memory import check_memory, estimate_memory, memory_limit
 
     if args.refine and args.refine > 1:
         return                       # the refined images are larger; each level is its own solve
     est = estimate_memory(pore, axis=args.axis, bc=args.bc)
-    if args.memory_limit is None:
-        limit, source = available_memory(), "the machine's available memory"
-    elif str(args.memory_limit).lower() == "none":
-        limit, source = None, ""
-    else:
-        limit, source = parse_size(args.memory_limit), "--memory-limit"
+    limit, source = memory_limit(args.memory_limit)
     check_memory(est, limit, source)
     if not args.quiet:
         print(f"the solve {est.describe()}" + ("" if limit is None else f"; limit {limit / 1e9:.3g} GB"))

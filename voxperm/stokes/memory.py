@@ -28,7 +28,7 @@ from ..porespace import AXES, axis_indices, flowing_fluid, percolating_fluid_per
 from .mac import face_sides, pressure_unknowns
 
 __all__ = ["MemoryEstimate", "estimate_memory", "available_memory", "check_memory", "parse_size",
-           "COEFFICIENTS"]
+           "memory_limit", "COEFFICIENTS"]
 
 COEFFICIENTS = {"assembled": (2.2e8, 1010.0, 0.0)}
 """Peak resident memory of a serial solve (``permeability``, walls or periodic,
@@ -179,6 +179,34 @@ def parse_size(text: str) -> int:
         raise InputError(f"memory size {text!r} not understood: give a positive number with K, M, G or T "
                          "(e.g. 8G, 512MB, 1.5GiB)")
     return int(float(m.group(1)) * _UNITS[unit])
+
+
+def memory_limit(text: str | None = None):
+    """The memory limit a user asked for, and what it is.
+
+    Parameters
+    ----------
+    text : str, optional
+        A size (:func:`parse_size`), ``'none'`` for no limit, or None for the
+        machine's available memory (:func:`available_memory`).
+
+    Returns
+    -------
+    limit : int or None
+        Bytes; None: no limit (asked for, or not known).
+    source : str
+        What the limit is, for messages.
+
+    Raises
+    ------
+    InputError
+        For a size that cannot be read.
+    """
+    if text is None:
+        return available_memory(), "the machine's available memory"
+    if str(text).strip().lower() == "none":
+        return None, ""
+    return parse_size(text), "--memory-limit"
 
 
 def check_memory(estimate: MemoryEstimate, limit: int | None, source: str = "the machine's available memory"):
