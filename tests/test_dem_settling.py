@@ -120,3 +120,9 @@ size = 1.2e-6
     assert p.returncode == 4, p.stderr
     assert "still moving" in p.stderr and "fine" in p.stderr
     assert out.exists() and out.with_name(out.name + ".ckpt").exists()
+
+
+def test_a_non_positive_speed_ratio_is_refused():
+    from voxperm.dem.config import ConfigError
+    with pytest.raises(ConfigError, match="speed_ratio must be > 0"):
+        PackConfig(speed_ratio=0.0)

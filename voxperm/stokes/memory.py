@@ -38,7 +38,7 @@ Measured on the 2-core, 24 GB reference machine with ``/usr/bin/time -v`` on
 dense random sphere packs (porosity 0.40 and 0.55, 64^3 to 128^3, walls and
 periodic) and the Berea sample (200^3, porosity 0.20): 877-1006 bytes per
 unknown above 220 MB; the model takes the largest, so it over-estimates by up to
-13 % (docs/performance.md).  The per-unknown term is the FGMRES basis in
+14 % (benchmarks/solve_memory.py, docs/benchmarks.md).  The per-unknown term is the FGMRES basis in
 float32, the AMG hierarchies and the CSR blocks the preconditioner keeps; the
 base is the interpreter with numpy, scipy, pyamg and numba's compiled kernels."""
 
