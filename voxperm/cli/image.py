@@ -40,6 +40,9 @@ def register(sub) -> None:
                    help="pressure Schur-complement approximation (default lsc)")
     s.add_argument("--wall", default="corner", choices=("corner", "mirror"),
                    help="tangential no-slip rule at staircase corners (default corner)")
+    s.add_argument("--solver", default="assembled", choices=("assembled", "lean"),
+                   help="serial solver: assembled CSR and AMG (default) or lean (matrix-free, "
+                        "multigrid, a fraction of the memory)")
     s.add_argument("--backend", default="serial", choices=("serial", "petsc"),
                    help="linear solver: voxperm's own (default) or PETSc's (make mpi installs it)")
     s.add_argument("--petsc-options", metavar="OPTS",
@@ -105,13 +108,17 @@ def _cmd_solve(args):
 
     if args.resume and not args.json:
         raise InputError("--resume needs --json OUT (the checkpoint of finished axes)")
+    if args.backend == "petsc" and args.solver != "assembled":
+        raise InputError(f"--solver {args.solver} runs on the serial backend only: drop --backend "
+                         "petsc or --solver")
     if args.backend == "petsc" and not is_packing_file(args.image):
         return _cmd_solve_petsc(args)
     im = read(args)
     kw = dict(bc=args.bc, viscosity=args.viscosity, fluid=args.fluid,
               p_in=args.p_in, p_out=args.p_out, density=args.density, rtol=args.rtol,
               maxiter=args.maxiter, schur=args.schur, wall=args.wall,
-              progress=not args.quiet, backend=args.backend, petsc_options=args.petsc_options)
+              progress=not args.quiet, backend=args.backend, petsc_options=args.petsc_options,
+              solver=args.solver)
     if args.refine and args.refine > 1 and args.fields:
         raise InputError("--fields cannot be combined with --refine: solve once to write fields")
     _check_memory(im.pore, args)
@@ -133,7 +140,7 @@ def _check_memory(pore, args):
 
     if args.refine and args.refine > 1:
         return                       # the refined images are larger; each level is its own solve
-    est = estimate_memory(pore, axis=args.axis, bc=args.bc)
+    est = estimate_memory(pore, axis=args.axis, bc=args.bc, solver=args.solver)
     limit, source = memory_limit(args.memory_limit)
     check_memory(est, limit, source)
     if not args.quiet:

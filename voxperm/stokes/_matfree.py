@@ -86,100 +86,158 @@ def face_codes(fshape, stride, fidp, lop, hip, d, axis, periodic, mirror, codes)
 
 
 @nb.njit(parallel=True, cache=True)
-def viscous_apply(fshape, stride, fidp, codes, coef_axes, d, x, out, diag_only, pidp, pstride, g, p):
+def viscous_apply(runs, fshape, stride, fidp, codes, coef_axes, d, x, out, diag_only, pidp, pstride, g, p):
     """``out = A_d x`` (or the diagonal of ``A_d`` when ``diag_only``), matrix-free;
-    plus ``G_d p`` in the same pass when ``p`` is not empty (see :func:`gradient_apply`)."""
-    n0, n1, n2 = fshape[0], fshape[1], fshape[2]
+    plus ``G_d p`` in the same pass when ``p`` is not empty (see :func:`gradient_apply`).
+
+    ``runs`` (:func:`grid_runs`) lists the unknowns: the loop never visits a face
+    that is not one."""
+    n1, n2 = fshape[1], fshape[2]
     grad = p.shape[0] > 0
-    for i0 in nb.prange(n0):
-        for i1 in range(n1):
-            for i2 in range(n2):
-                q = _padded(i0, i1, i2, n1, n2)
-                row = fidp[q]
-                if row < 0:
-                    continue
-                code = codes[row]
-                w = 0.5 if code & HALF_CELL else 1.0
-                diag = 0.0
-                off = 0.0
-                slot = 0
-                for e in range(3):
-                    coef = coef_axes[e] if e == d else coef_axes[e] * w
-                    for s in (-1, 1):
-                        nb_ = fidp[q + s * stride[e]]
-                        if nb_ >= 0:
-                            diag += coef
-                            off += coef * x[nb_]
-                        else:
-                            k = (code >> (2 * slot)) & 3
-                            if k:
-                                diag += (coef_axes[e] if e == d else k * coef)
-                        slot += 1
-                if diag_only:
-                    out[row] = diag
-                    continue
-                v = diag * x[row] - off
-                if grad:
-                    v += _face_gradient(pidp, pstride, i0, i1, i2, d, g, p)
-                out[row] = v
+    for r in nb.prange(runs.shape[0]):
+        i0, i1, s2, length, row0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3], runs[r, 4]
+        qb = _padded(i0, i1, s2, n1, n2)
+        for t in range(length):
+            q = qb + t
+            row = row0 + t
+            code = codes[row]
+            w = 0.5 if code & HALF_CELL else 1.0
+            diag = 0.0
+            off = 0.0
+            slot = 0
+            for e in range(3):
+                coef = coef_axes[e] if e == d else coef_axes[e] * w
+                for s in (-1, 1):
+                    nb_ = fidp[q + s * stride[e]]
+                    if nb_ >= 0:
+                        diag += coef
+                        off += coef * x[nb_]
+                    else:
+                        k = (code >> (2 * slot)) & 3
+                        if k:
+                            diag += (coef_axes[e] if e == d else k * coef)
+                    slot += 1
+            if diag_only:
+                out[row] = diag
+                continue
+            v = diag * x[row] - off
+            if grad:
+                v += _face_gradient(pidp, pstride, i0, i1, s2 + t, d, g, p)
+            out[row] = v
     return out
 
 
 @nb.njit(parallel=True, cache=True)
-def gradient_apply(fshape, stride, fidp, pidp, pstride, g, d, p, out, accumulate):
+def gradient_apply(runs, fshape, pidp, pstride, g, d, p, out, accumulate):
     """``out (+)= G_d p``: ``g (p_above - p_below)`` on every unknown face of component ``d``.
 
     ``pidp`` is the one-cell padded grid of pressure numbers (-1 for none;
     wrapped when periodic) with strides ``pstride``; a face at face-grid
     position ``c`` has the voxel ``c`` above it and ``c - e_d`` below.
     """
-    n0, n1, n2 = fshape[0], fshape[1], fshape[2]
-    for i0 in nb.prange(n0):
-        for i1 in range(n1):
-            for i2 in range(n2):
-                q = _padded(i0, i1, i2, n1, n2)
-                row = fidp[q]
-                if row < 0:
-                    continue
-                v = _face_gradient(pidp, pstride, i0, i1, i2, d, g, p)
-                out[row] = out[row] + v if accumulate else v
+    for r in nb.prange(runs.shape[0]):
+        i0, i1, s2, length, row0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3], runs[r, 4]
+        for t in range(length):
+            row = row0 + t
+            v = _face_gradient(pidp, pstride, i0, i1, s2 + t, d, g, p)
+            out[row] = out[row] + v if accumulate else v
     return out
 
 
 @nb.njit(parallel=True, cache=True)
-def divergence_apply(pshape, pidp, pstride, fid0, fid1, fid2, fstrides, g3, u0, u1, u2, out):
+def divergence_apply(pruns, pidp, pstride, fid0, fid1, fid2, fstrides, g3, u0, u1, u2, out):
     """``out = G^T u`` (the continuity rows): per pressure voxel ``sum_d g_d (u_below - u_above)``.
 
-    ``fid0..2`` are the padded face-number grids of the three components (flat)
-    with strides ``fstrides[d]``; the face below voxel ``v`` along ``d`` sits at
-    face-grid position ``v``, the face above at ``v + e_d`` (wrapped through the
-    padding when periodic).
+    ``pruns`` lists the pressure unknowns (:func:`grid_runs`); ``fid0..2`` are
+    the padded face-number grids of the three components (flat) with strides
+    ``fstrides[d]``; the face below voxel ``v`` along ``d`` sits at face-grid
+    position ``v``, the face above at ``v + e_d`` (wrapped through the padding
+    when periodic).
     """
-    n0, n1, n2 = pshape[0], pshape[1], pshape[2]
-    for i0 in nb.prange(n0):
-        for i1 in range(n1):
-            for i2 in range(n2):
-                row = pidp[(i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (i2 + 1)]
-                if row < 0:
-                    continue
-                s = 0.0
-                for d in range(3):
-                    st = fstrides[d]
-                    q = (i0 + 1) * st[0] + (i1 + 1) * st[1] + (i2 + 1)
-                    if d == 0:
-                        fid, u = fid0, u0
-                    elif d == 1:
-                        fid, u = fid1, u1
-                    else:
-                        fid, u = fid2, u2
-                    lo = fid[q]
-                    hi = fid[q + st[d]]
-                    if lo >= 0:
-                        s += g3[d] * u[lo]
-                    if hi >= 0:
-                        s -= g3[d] * u[hi]
-                out[row] = s
+    for r in nb.prange(pruns.shape[0]):
+        i0, i1, s2, length, row0 = pruns[r, 0], pruns[r, 1], pruns[r, 2], pruns[r, 3], pruns[r, 4]
+        for t in range(length):
+            i2 = s2 + t
+            s = 0.0
+            for d in range(3):
+                st = fstrides[d]
+                q = (i0 + 1) * st[0] + (i1 + 1) * st[1] + (i2 + 1)
+                if d == 0:
+                    fid, u = fid0, u0
+                elif d == 1:
+                    fid, u = fid1, u1
+                else:
+                    fid, u = fid2, u2
+                lo = fid[q]
+                hi = fid[q + st[d]]
+                if lo >= 0:
+                    s += g3[d] * u[lo]
+                if hi >= 0:
+                    s -= g3[d] * u[hi]
+            out[row0 + t] = s
     return out
+
+
+@nb.njit(parallel=True, cache=True)
+def _run_counts(shape, idp, counts):
+    n0, n1, n2 = shape[0], shape[1], shape[2]
+    for j in nb.prange(n0 * n1):
+        i0, i1 = j // n1, j % n1
+        c = 0
+        prev = -2
+        for i2 in range(n2):
+            v = idp[_padded(i0, i1, i2, n1, n2)]
+            if v >= 0 and (i2 == 0 or v != prev + 1):
+                c += 1
+            prev = v if v >= 0 else -2
+        counts[j] = c
+    return counts
+
+
+@nb.njit(parallel=True, cache=True)
+def _run_fill(shape, idp, start, runs):
+    n0, n1, n2 = shape[0], shape[1], shape[2]
+    for j in nb.prange(n0 * n1):
+        i0, i1 = j // n1, j % n1
+        k = start[j] - 1
+        prev = -2
+        for i2 in range(n2):
+            v = idp[_padded(i0, i1, i2, n1, n2)]
+            if v >= 0:
+                if i2 == 0 or v != prev + 1:
+                    k += 1
+                    runs[k, 0], runs[k, 1], runs[k, 2], runs[k, 3], runs[k, 4] = i0, i1, i2, 0, v
+                runs[k, 3] += 1
+                prev = v
+            else:
+                prev = -2
+    return runs
+
+
+def grid_runs(shape, idp):
+    """The unknowns of a padded number grid as runs along the last axis.
+
+    Row ``(i0, i1, i2, length, first)``: ``length`` consecutive unknowns
+    numbered from ``first`` at grid positions ``(i0, i1, i2 .. i2 + length - 1)``.
+    The kernels loop over runs, so solid voxels cost nothing (int32, 20 bytes
+    per run; about a run per 5-10 pore voxels in sandstone).
+
+    Parameters
+    ----------
+    shape : int64 ndarray
+        Interior shape of the grid.
+    idp : int32 ndarray
+        Flat one-cell padded grid of unknown numbers (-1: none), numbered in C order.
+
+    Returns
+    -------
+    (nruns, 5) int32 ndarray
+    """
+    counts = _run_counts(shape, idp, np.zeros(int(shape[0] * shape[1]), np.int64))
+    start = np.cumsum(counts)
+    runs = np.zeros((int(start[-1]) if start.size else 0, 5), np.int32)
+    start -= counts
+    return _run_fill(shape, idp, start, runs)
 
 
 def empty_codes(n):

@@ -33,7 +33,7 @@ def fingerprint(pore, voxel_size, settings: dict, refine: int = 0) -> str:
     settings : dict
         Keyword arguments of :func:`~voxperm.stokes.permeability`; those that
         change the result (``bc``, ``fluid``, pressures, ``viscosity``,
-        ``density``, ``rtol``, ``schur``, ``wall``) enter the fingerprint.
+        ``density``, ``rtol``, ``schur``, ``wall``, ``backend``, ``solver``) enter the fingerprint.
     refine : int
         Levels of the resolution study (0 or 1: none).
 

@@ -108,7 +108,7 @@ class Workspace:
         self.z_dtype = None if z_dtype is None else np.dtype(z_dtype)
         self.V = np.empty((self.restart + 1, self.n), dtype=v_dtype)
         self.Z = None if z_dtype is None else np.empty((self.restart, self.n), dtype=z_dtype)
-        self.tmp = np.empty(self.n)
+        self.tmp = None     # the double basis's projection buffer, made on first use
 
     def steps_within(self, max_bytes: int) -> int:
         """How many Krylov steps' vectors (``V[k]``, and ``Z[k]`` if any) fit in ``max_bytes``.
@@ -243,8 +243,11 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
     m, V, Z = ws.restart, ws.V, ws.Z
     if V.dtype != np.float64 and Z is None:
         raise InputError("a single-precision GMRES basis needs the flexible form (z_dtype)")
-    tmp = ws.tmp   # one work vector: temporaries would cost page faults every iteration
     if V.dtype == np.float64:
+        if ws.tmp is None:   # one work vector: temporaries would cost page faults every iteration
+            ws.tmp = np.empty(n)
+        tmp = ws.tmp
+
         def project(k, w):   # one classical Gram-Schmidt pass against V[:k] (BLAS)
             h = V[:k] @ w
             w -= np.dot(h, V[:k], out=tmp)
@@ -258,7 +261,8 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
     rel = np.inf
     stop = False
     while it < maxiter and not stop:
-        r = b - matvec(x)
+        r = matvec(x)                # the operator's buffer, overwritten: no new vector
+        np.subtract(b, r, out=r)
         beta = norm2(r)
         rel = beta / bnorm
         if rel <= rtol:

@@ -30,7 +30,7 @@ from .mac import face_sides, pressure_unknowns
 __all__ = ["MemoryEstimate", "estimate_memory", "available_memory", "check_memory", "parse_size",
            "memory_limit", "COEFFICIENTS"]
 
-COEFFICIENTS = {"assembled": (2.2e8, 1010.0, 0.0)}
+COEFFICIENTS = {"assembled": (2.2e8, 1010.0, 0.0), "lean": (2.6e8, 115.0, 20.0)}
 """Peak resident memory of a serial solve (``permeability``, walls or periodic,
 one axis) as ``base + per_dof * dofs + per_voxel * voxels`` bytes, by solver.
 

@@ -37,11 +37,20 @@ import numpy as np
 
 from ..errors import InputError
 from . import _matfree as kern
+from . import _multigrid as mgk
 from .mac import WALL_RULES, face_sides, pressure_unknowns
 
 __all__ = ["MacOperator", "mac_operator"]
 
 _NONE = np.zeros(0)
+
+
+def _vec(x):
+    """``x`` as a contiguous float32 or float64 vector (the kernels take either; others: float64)."""
+    x = np.asarray(x)
+    if x.dtype not in (np.float32, np.float64):
+        x = x.astype(np.float64)
+    return np.ascontiguousarray(x)
 
 
 @dataclass
@@ -79,6 +88,36 @@ class MacOperator:
     _codes: list = field(repr=False)
     _pidp: np.ndarray = field(repr=False)
     _pstride: np.ndarray = field(repr=False)
+    _runs: list = field(repr=False)
+    _pruns: np.ndarray = field(repr=False)
+    fluid: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def cell_volume(self) -> float:
+        """Volume of one voxel in reference units."""
+        return float(np.prod(self.spacing))
+
+    @property
+    def face_index(self) -> list:
+        """Per component, the unknown number of each face (-1: none), as
+        :attr:`MacSystem.face_index <voxperm.stokes.mac.MacSystem>` (int32 views, no copy)."""
+        out = []
+        for d in range(3):
+            shp = tuple(int(n) + 2 for n in self._fshape[d])
+            out.append(self._fidp[d].reshape(shp)[1:-1, 1:-1, 1:-1])
+        return out
+
+    @property
+    def face_weight(self) -> list:
+        """Per component, the control-volume fraction of each velocity unknown (1, or 0.5
+        on the inlet/outlet faces)."""
+        return [np.where(c & kern.HALF_CELL, 0.5, 1.0) for c in self._codes]
+
+    @property
+    def pressure_index(self) -> np.ndarray:
+        """The pressure unknown of each voxel (-1: none), an int32 view."""
+        shp = tuple(n + 2 for n in self.shape)
+        return self._pidp.reshape(shp)[1:-1, 1:-1, 1:-1]
 
     @property
     def dofs(self) -> int:
@@ -88,8 +127,8 @@ class MacOperator:
     @property
     def nbytes(self) -> int:
         """Bytes held by the operator's arrays."""
-        return int(sum(a.nbytes for a in self._fidp) + sum(a.nbytes for a in self._codes)
-                   + self._pidp.nbytes)
+        return int(sum(a.nbytes for a in self._fidp + self._codes + self._runs)
+                   + self._pidp.nbytes + self._pruns.nbytes)
 
     def _coef(self):
         h = np.asarray(self.spacing, float)
@@ -112,9 +151,9 @@ class MacOperator:
         ndarray, shape (n_u[d],)
         """
         c, _ = self._coef()
-        x = np.ascontiguousarray(x, dtype=float)
-        out = np.empty(self.n_u[d]) if out is None else out
-        return kern.viscous_apply(self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
+        x = _vec(x)
+        out = np.empty(self.n_u[d], x.dtype) if out is None else out
+        return kern.viscous_apply(self._runs[d], self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
                                   x, out, False, self._pidp, self._pstride, 0.0, _NONE)
 
     def diagonal(self, d: int) -> np.ndarray:
@@ -131,7 +170,7 @@ class MacOperator:
         """
         c, _ = self._coef()
         out = np.empty(self.n_u[d])
-        return kern.viscous_apply(self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
+        return kern.viscous_apply(self._runs[d], self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
                                   _NONE, out, True, self._pidp, self._pstride, 0.0, _NONE)
 
     def gradient(self, d: int, p: np.ndarray, out: np.ndarray | None = None,
@@ -153,10 +192,10 @@ class MacOperator:
         ndarray, shape (n_u[d],)
         """
         _, g = self._coef()
-        p = np.ascontiguousarray(p, dtype=float)
+        p = _vec(p)
         if out is None:
-            out = np.zeros(self.n_u[d])
-        return kern.gradient_apply(self._fshape[d], self._fstride[d], self._fidp[d], self._pidp,
+            out = np.zeros(self.n_u[d], p.dtype)
+        return kern.gradient_apply(self._runs[d], self._fshape[d], self._pidp,
                                    self._pstride, float(g[d]), d, p, out, accumulate)
 
     def divergence(self, u, out: np.ndarray | None = None) -> np.ndarray:
@@ -174,9 +213,11 @@ class MacOperator:
         ndarray, shape (n_p,)
         """
         _, g = self._coef()
-        u = [np.ascontiguousarray(a, dtype=float) for a in u]
-        out = np.empty(self.n_p) if out is None else out
-        return kern.divergence_apply(np.array(self.shape, np.int64), self._pidp, self._pstride,
+        u = [_vec(a) for a in u]
+        if len({a.dtype for a in u}) > 1:
+            u = [a.astype(np.float64) for a in u]
+        out = np.empty(self.n_p, u[0].dtype) if out is None else out
+        return kern.divergence_apply(self._pruns, self._pidp, self._pstride,
                                      self._fidp[0], self._fidp[1], self._fidp[2],
                                      np.stack(self._fstride), g, u[0], u[1], u[2], out)
 
@@ -244,16 +285,128 @@ class MacOperator:
         -------
         ndarray, shape (dofs,)
         """
-        x = np.ascontiguousarray(x, dtype=float)
+        x = _vec(x)
         out = np.empty(self.dofs) if out is None else out
         u, p = self.split(x)
         ou, op_ = self.split(out)
         c, g = self._coef()
         for d in range(3):          # A_d u_d + G_d p in one pass over the faces
-            kern.viscous_apply(self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
+            kern.viscous_apply(self._runs[d], self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
                                u[d], ou[d], False, self._pidp, self._pstride, float(g[d]), p)
         self.divergence(u, op_)
         return out
+
+    # ------------------------------------------------------------ what the multigrid needs
+    def viscous_matrix(self, d: int, diagonal: np.ndarray | None = None) -> tuple:
+        """The CSR arrays ``(indptr, indices, data)`` of ``A_d`` (for a coarse level's Galerkin product).
+
+        Parameters
+        ----------
+        d : int
+            Component.
+        diagonal : ndarray, optional
+            :meth:`diagonal` of ``d``, if already computed.
+
+        Returns
+        -------
+        tuple of ndarray
+            int64 row pointers, int32 columns (the diagonal first in each row), float64 values.
+        """
+        c, _ = self._coef()
+        diag = self.diagonal(d) if diagonal is None else diagonal
+        counts = mgk.viscous_row_counts(self._fshape[d], self._fstride[d], self._fidp[d],
+                                        np.zeros(self.n_u[d], np.int64))
+        indptr = np.zeros(self.n_u[d] + 1, np.int64)
+        np.cumsum(counts, out=indptr[1:])
+        del counts
+        indices = np.empty(indptr[-1], np.int32)
+        data = np.empty(indptr[-1])
+        mgk.viscous_rows_fill(self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
+                              diag, indptr, indices, data)
+        return indptr, indices, data
+
+    def blocks(self, d: int | None) -> tuple:
+        """The 2x2x2 block of every unknown of component ``d`` (``None``: the pressures).
+
+        Parameters
+        ----------
+        d : int or None
+
+        Returns
+        -------
+        block : int64 ndarray
+            Flat index of each unknown's block in the block grid.
+        bshape : tuple of int
+            Shape of the block grid.
+        """
+        if d is None:
+            shape, fidp, n = np.array(self.shape, np.int64), self._pidp, self.n_p
+        else:
+            shape, fidp, n = self._fshape[d], self._fidp[d], self.n_u[d]
+        bshape = tuple(int(s + 1) // 2 for s in shape)
+        out = mgk.face_blocks(shape, fidp, np.array(bshape, np.int64), np.empty(n, np.int64))
+        return out, bshape
+
+    def _laplacian(self, dinv, mode, x=_NONE, out=_NONE, counts=None, csr=None):
+        _, g = self._coef()
+        counts = np.zeros(0, np.int64) if counts is None else counts
+        csr = (np.zeros(0, np.int64), np.zeros(0, np.int32), _NONE) if csr is None else csr
+        dinv = [_vec(a) for a in dinv]
+        return mgk.laplacian_apply(self._pruns, self._pidp, self._pstride,
+                                   self._fidp[0], self._fidp[1], self._fidp[2],
+                                   np.stack(self._fstride), g ** 2, dinv[0], dinv[1], dinv[2],
+                                   x, out, mode, counts, *csr)
+
+    def laplacian(self, dinv, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``L x`` with ``L = G^T diag(dinv) G``, the SIMPLE pressure Laplacian when ``dinv`` is ``1 / diag(A)``.
+
+        Parameters
+        ----------
+        dinv : sequence of 3 ndarray
+            Per component, one value per velocity unknown (``1 / diagonal(d)``).
+        x : ndarray, shape (n_p,)
+        out : ndarray, optional
+
+        Returns
+        -------
+        ndarray, shape (n_p,)
+        """
+        x = _vec(x)
+        out = np.empty(self.n_p, x.dtype) if out is None else out
+        return self._laplacian(dinv, 0, x, out)
+
+    def laplacian_diagonal(self, dinv) -> np.ndarray:
+        """The diagonal of :meth:`laplacian`'s ``L``.
+
+        Parameters
+        ----------
+        dinv : sequence of 3 ndarray
+
+        Returns
+        -------
+        ndarray, shape (n_p,)
+        """
+        return self._laplacian(dinv, 1, out=np.empty(self.n_p))
+
+    def laplacian_matrix(self, dinv) -> tuple:
+        """The CSR arrays of :meth:`laplacian`'s ``L`` (diagonal first in each row).
+
+        Parameters
+        ----------
+        dinv : sequence of 3 ndarray
+
+        Returns
+        -------
+        tuple of ndarray
+        """
+        counts = np.zeros(self.n_p, np.int64)
+        self._laplacian(dinv, 2, counts=counts)
+        indptr = np.zeros(self.n_p + 1, np.int64)
+        np.cumsum(counts, out=indptr[1:])
+        del counts
+        csr = (indptr, np.empty(indptr[-1], np.int32), np.empty(indptr[-1]))
+        self._laplacian(dinv, 3, csr=csr)
+        return csr
 
 
 def _padded(a, periodic, fill=-1):
@@ -309,7 +462,7 @@ def mac_operator(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
         raise InputError("more than 2**31 pressure unknowns: split the image")
     pidp = _padded(pid.astype(np.int32), periodic).ravel()
     del pid
-    fshape, fidp_l, fstride, codes_l, n_u = [], [], [], [], []
+    fshape, fidp_l, fstride, codes_l, n_u, runs_l = [], [], [], [], [], []
     ax = -1 if axis is None or periodic else int(axis)
     for d in range(3):
         lo, hi = face_sides(fluid, d, periodic, axis)
@@ -328,6 +481,7 @@ def mac_operator(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
         codes = kern.face_codes(np.array(fid.shape, np.int64), st, fidp, lop, hip, d, ax, periodic,
                                 wall == "mirror", kern.empty_codes(nu))
         fshape.append(np.array(fid.shape, np.int64))
+        runs_l.append(kern.grid_runs(fshape[-1], fidp))
         fidp_l.append(fidp)
         fstride.append(st)
         codes_l.append(codes)
@@ -335,4 +489,5 @@ def mac_operator(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
     return MacOperator(shape=tuple(fluid.shape), spacing=tuple(float(s) for s in spacing), bc=bc,
                        axis=None if periodic else int(axis), wall=wall, n_u=n_u, n_p=n_p,
                        _fshape=fshape, _fidp=fidp_l, _fstride=fstride, _codes=codes_l, _pidp=pidp,
-                       _pstride=_strides(fluid.shape))
+                       _pstride=_strides(fluid.shape), _runs=runs_l,
+                       _pruns=kern.grid_runs(np.array(fluid.shape, np.int64), pidp), fluid=fluid)

@@ -26,20 +26,25 @@ from ..io.images import ImageError, check_pore, parse_voxel_size
 from ..porespace import AXES, axis_indices, flowing_fluid, percolating_fluid_periodic
 from ..errors import InputError
 from ..units import peak_memory_mb
+from .lean import LeanPreconditioner, lean_workspace
 from .mac import assemble
+from .operators import mac_operator
 from .precond import precision_for
 from .results import (P_ATM, AxisResult, PermeabilityResult, Refinement, _check_positive, _drive,
                       _Flow, thin_channel_fraction)
 from .solver import build_preconditioner, krylov_workspace, solve_system
 
-__all__ = ["Refinement", "AxisResult", "PermeabilityResult", "permeability", "P_ATM"]
+__all__ = ["Refinement", "AxisResult", "PermeabilityResult", "permeability", "P_ATM", "SOLVERS"]
+
+SOLVERS = ("assembled", "lean")
+"""The serial solvers of :func:`permeability`."""
 
 def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: float = 1e-3,
                  fluid: str = "liquid", p_in: float | None = None, p_out: float | None = None,
                  density: float | None = None, rtol: float = 1e-6, maxiter: int = 2000,
                  schur: str = "lsc", wall: str = "corner", progress: bool = False,
                  return_fields: bool = False, backend: str = "serial",
-                 petsc_options: str | None = None) -> PermeabilityResult:
+                 petsc_options: str | None = None, solver: str = "assembled") -> PermeabilityResult:
     """Directional permeability of a binary voxel image.
 
     Parameters
@@ -80,6 +85,11 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
         preconditioner, :mod:`voxperm.stokes.petsc`; ``make mpi`` installs it).
     petsc_options : str, optional
         PETSc options for ``backend='petsc'``, e.g. ``"-ksp_monitor"``.
+    solver : {'assembled', 'lean'}
+        The serial solver: ``'assembled'`` (CSR blocks, pyamg hierarchies;
+        :mod:`voxperm.stokes.solver`) or ``'lean'`` (matrix-free operators and
+        aggregation multigrid, a fraction of the memory; :mod:`voxperm.stokes.lean`).
+        Both solve the same discrete system.
 
     Returns
     -------
@@ -127,7 +137,11 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
                                   p_in=p_in, p_out=p_out, density=density, rtol=rtol,
                                   maxiter=maxiter, wall=wall, options=petsc_options,
                                   progress=progress)
-    solver = _AxisSolver(rtol, maxiter, schur, progress, reuse=bc == "periodic" and len(axes) > 1)
+    if solver not in SOLVERS:
+        raise InputError(f"unknown solver {solver!r}: use `solver` assembled or lean")
+    reuse = bc == "periodic" and len(axes) > 1
+    lean = solver == "lean"
+    solver = (_LeanAxisSolver if lean else _AxisSolver)(rtol, maxiter, schur, progress, reuse=reuse)
     results, fields = {}, {}
     tensor = np.zeros((3, 3)) if (bc == "periodic" and len(axes) == 3) else None
     for a in axes:
@@ -140,11 +154,15 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
                 seconds=time.perf_counter() - t0,
                 message=f"image does not percolate along {name}: k = 0")
             continue
-        if bc == "walls":
-            system = assemble(conn, "walls", axis=a, spacing=spacing, wall=wall)
+        key = conn.tobytes() if bc == "periodic" else None
+        if lean:
+            system, x, info = solver.solve_image(conn, bc, a, spacing, wall, key, name)
         else:
-            system = assemble(conn, "periodic", force=a, spacing=spacing, wall=wall)
-        x, info = solver.solve(system, conn.tobytes() if bc == "periodic" else None, name)
+            if bc == "walls":
+                system = assemble(conn, "walls", axis=a, spacing=spacing, wall=wall)
+            else:
+                system = assemble(conn, "periodic", force=a, spacing=spacing, wall=wall)
+            x, info = solver.solve(system, key, name)
         us, p = system.split(x)
         m = flow.measure(system, us, a)
         if tensor is not None:
@@ -157,6 +175,7 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
                               bc=bc, axes=results, tensor_m2=None if tensor is None else tensor.tolist(),
                               peak_memory_mb=peak_memory_mb(), fluid=fluid, viscosity_pa_s=mu,
                               p_in_pa=p_in, p_out_pa=p_out, backend=backend,
+                              solver="lean" if lean else "assembled",
                               fields=fields if return_fields else None)
 
 
@@ -207,3 +226,34 @@ class _AxisSolver:
         return x, info
 
 
+
+
+class _LeanAxisSolver:
+    """The lean solver's operator, preconditioner and basis across the axes of one call
+    (periodic: reused for every forcing direction on the same cluster)."""
+
+    def __init__(self, rtol, maxiter, schur, progress, reuse):
+        self.rtol, self.maxiter, self.schur, self.progress = rtol, maxiter, schur, progress
+        self.reuse = reuse
+        self.cache = {}
+
+    def solve_image(self, conn, bc, a, spacing, wall, key, name):
+        ts = time.perf_counter()
+        hit = self.cache.get(key) if key is not None else None
+        if hit is None:
+            self.cache = {}           # free the previous axis' operator first
+            op = mac_operator(conn, bc, axis=a if bc == "walls" else None, spacing=spacing, wall=wall)
+            pre = LeanPreconditioner(op, schur=self.schur)
+            ws = lean_workspace(op.dofs, conn.size, single=precision_for(self.rtol) == "single")
+            if key is not None and self.reuse:
+                self.cache = {key: (op, pre, ws)}
+        else:
+            op, pre, ws = hit
+        setup = time.perf_counter() - ts
+        b = op.rhs(force=a) if bc == "periodic" else op.rhs()
+        x, info = solve_system(op, rtol=self.rtol, maxiter=self.maxiter, schur=self.schur,
+                               preconditioner=pre, progress=self.progress, label=name,
+                               workspace=ws, rhs=b)
+        del b
+        info.setup_seconds += setup
+        return op, x, info

@@ -180,6 +180,7 @@ class PermeabilityResult:
     p_in_pa: float | None = None
     p_out_pa: float | None = None
     backend: str = "serial"
+    solver: str = "assembled"
     ranks: int = 1
     peak_memory_per_rank_mb: list | None = None
     fields: dict | None = field(default=None, repr=False)
@@ -206,6 +207,7 @@ class PermeabilityResult:
             "tensor_m2": self.tensor_m2,
             "peak_memory_mb": self.peak_memory_mb,
             "backend": self.backend,
+            "solver": self.solver,
             "ranks": self.ranks,
             "peak_memory_per_rank_mb": (self.peak_memory_per_rank_mb if self.peak_memory_per_rank_mb
                                         is not None else [self.peak_memory_mb]),
@@ -427,7 +429,7 @@ class _Flow:
 
 
 _FINGERPRINT_KEYS = ("bc", "fluid", "p_in", "p_out", "viscosity", "density", "rtol", "schur", "wall",
-                     "backend")
+                     "backend", "solver")
 
 
 def permeability_tensor(res: PermeabilityResult, axes) -> list | None:

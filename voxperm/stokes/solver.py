@@ -131,7 +131,7 @@ class _Monitor:
 def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int | None = None,
                  schur: str = "lsc", preconditioner: StokesPreconditioner | None = None,
                  progress: bool = False, stall_window: int = 300, label: str = "",
-                 workspace: Workspace | None = None):
+                 workspace: Workspace | None = None, rhs: np.ndarray | None = None):
     """Solve ``K x = b`` for a :class:`~voxperm.stokes.mac.MacSystem`.
 
     Restarted GMRES (:mod:`voxperm.stokes.krylov`; right-preconditioned, so
@@ -161,6 +161,9 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
         GMRES basis from :func:`krylov_workspace` (its restart replaces
         ``restart``), e.g. one already used by a solve of the same size, whose
         pages are mapped.
+    rhs : ndarray, optional
+        The right-hand side, instead of ``system.rhs()`` (a
+        :class:`~voxperm.stokes.operators.MacOperator` takes its forcing as arguments).
 
     Returns
     -------
@@ -176,7 +179,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
     """
     if not (0 < rtol < 1):
         raise InputError(f"rtol must be between 0 and 1, got {rtol}")
-    b = system.rhs()
+    b = system.rhs() if rhs is None else rhs
     info = SolveInfo(dofs=system.dofs, schur=schur)
     bnorm = float(np.linalg.norm(b))
     if bnorm == 0:
@@ -197,15 +200,19 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
     # the operator and the preconditioner write into work vectors of their own:
     # no allocation per iteration (see voxperm.stokes.krylov)
     n = b.size
-    kbuf, mbuf = np.empty(n), np.empty(n)
+    # a preconditioner that takes float32 vectors (accepts_single) writes into a buffer of
+    # the stored vectors' type; the assembled one works on float64 copies
+    single_in = getattr(P, "accepts_single", False)
+    kbuf = np.empty(n)
+    mbuf = np.empty(n, ws.Z.dtype if (single_in and ws.Z is not None) else np.float64)
 
     def matvec(v):
         return P.matvec(v, out=kbuf)
 
-    vbuf = np.empty(n) if ws.V.dtype != np.float64 else None
+    vbuf = np.empty(n) if (ws.V.dtype != np.float64 and not single_in) else None
 
     def precond(v):
-        if v.dtype != np.float64:   # a float32 basis vector: widen into a buffer, no allocation
+        if vbuf is not None:   # a float32 basis vector: widen into a buffer, no allocation
             np.copyto(vbuf, v)
             v = vbuf
         return P.apply(v, out=mbuf)

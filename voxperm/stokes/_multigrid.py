@@ -1,0 +1,386 @@
+"""numba kernels of the aggregation multigrid (:mod:`voxperm.stokes.multigrid`).
+
+The fine-level kernels read the matrix-free MAC data of
+:mod:`voxperm.stokes._matfree` (padded int32 number grids, 16-bit codes): the
+rows of one velocity block or of the pressure Laplacian ``G^T D^-1 G`` as
+CSR (built once, to form the first coarse level, then dropped), the
+Laplacian's product, and the 2x2x2 block of every unknown.  The coarse-level
+kernels work on CSR matrices: aggregation of the unknowns of one block into
+its connected components, the Galerkin product with piecewise-constant
+prolongation, restriction and prolongation, a Chebyshev-Jacobi smoother's
+vector updates and deterministic dot products.
+"""
+import numba as nb
+import numpy as np
+
+from ._matfree import HALF_CELL, _padded
+
+_CHUNK = 1 << 15
+
+
+# ---------------------------------------------------------------- fine level: velocity blocks
+
+@nb.njit(parallel=True, cache=True)
+def viscous_row_counts(fshape, stride, fidp, counts):
+    """Entries of each row of a velocity block: the diagonal and the neighbours that are unknowns."""
+    n0, n1, n2 = fshape[0], fshape[1], fshape[2]
+    for i0 in nb.prange(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                q = _padded(i0, i1, i2, n1, n2)
+                row = fidp[q]
+                if row < 0:
+                    continue
+                c = 1
+                for e in range(3):
+                    for s in (-1, 1):
+                        if fidp[q + s * stride[e]] >= 0:
+                            c += 1
+                counts[row] = c
+    return counts
+
+
+@nb.njit(parallel=True, cache=True)
+def viscous_rows_fill(fshape, stride, fidp, codes, coef_axes, d, diag, indptr, indices, data):
+    """CSR rows of the viscous block ``A_d`` (the values of :func:`~voxperm.stokes._matfree.viscous_apply`)."""
+    n0, n1, n2 = fshape[0], fshape[1], fshape[2]
+    for i0 in nb.prange(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                q = _padded(i0, i1, i2, n1, n2)
+                row = fidp[q]
+                if row < 0:
+                    continue
+                w = 0.5 if codes[row] & HALF_CELL else 1.0
+                k = indptr[row]
+                indices[k] = row
+                data[k] = diag[row]
+                k += 1
+                for e in range(3):
+                    coef = coef_axes[e] if e == d else coef_axes[e] * w
+                    for s in (-1, 1):
+                        nb_ = fidp[q + s * stride[e]]
+                        if nb_ >= 0:
+                            indices[k] = nb_
+                            data[k] = -coef
+                            k += 1
+    return indptr
+
+
+@nb.njit(parallel=True, cache=True)
+def face_blocks(fshape, fidp, bshape, out):
+    """The 2x2x2 block (flat index in a grid of shape ``bshape``) of every unknown of a padded grid."""
+    n0, n1, n2 = fshape[0], fshape[1], fshape[2]
+    for i0 in nb.prange(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                row = fidp[_padded(i0, i1, i2, n1, n2)]
+                if row >= 0:
+                    out[row] = ((i0 // 2) * bshape[1] + i1 // 2) * bshape[2] + i2 // 2
+    return out
+
+
+# ---------------------------------------------------------------- fine level: pressure Laplacian
+
+@nb.njit(inline="always")
+def _face_of(fid0, fid1, fid2, fstrides, i0, i1, i2, d, up):
+    """Unknown number of the face below (``up`` False) or above voxel ``(i0, i1, i2)`` along ``d``."""
+    st = fstrides[d]
+    q = (i0 + 1) * st[0] + (i1 + 1) * st[1] + (i2 + 1)
+    if up:
+        q += st[d]
+    if d == 0:
+        return fid0[q]
+    if d == 1:
+        return fid1[q]
+    return fid2[q]
+
+
+@nb.njit(parallel=True, cache=True)
+def laplacian_apply(pruns, pidp, pstride, fid0, fid1, fid2, fstrides, g2, dinv0, dinv1, dinv2,
+                    x, out, mode, counts, indptr, indices, data):
+    """The pressure Laplacian ``L = G^T D^-1 G`` of the MAC scheme, matrix-free.
+
+    A face of component ``d`` that is an unknown has conductance
+    ``g_d**2 / A_d[f, f]``; ``L`` sums the conductances of a voxel's faces on
+    its diagonal and puts ``-conductance`` between the two voxels of a face
+    when both are pressure unknowns (inlet/outlet faces and faces to a
+    pinned voxel only add to the diagonal).
+
+    ``mode`` 0: ``out = L x``; 1: the diagonal into ``out``; 2: row counts
+    into ``counts``; 3: fill the CSR arrays (``indptr`` given).
+    """
+    for r in nb.prange(pruns.shape[0]):
+        i0, i1, s2, length, row0 = pruns[r, 0], pruns[r, 1], pruns[r, 2], pruns[r, 3], pruns[r, 4]
+        for t in range(length):
+                i2 = s2 + t
+                pq = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (i2 + 1)
+                row = row0 + t
+                diag = 0.0
+                off = 0.0
+                c = 1
+                k = indptr[row] + 1 if mode == 3 else 0
+                for d in range(3):
+                    if d == 0:
+                        dinv = dinv0
+                    elif d == 1:
+                        dinv = dinv1
+                    else:
+                        dinv = dinv2
+                    for up in (False, True):
+                        f = _face_of(fid0, fid1, fid2, fstrides, i0, i1, i2, d, up)
+                        if f < 0:
+                            continue
+                        cond = g2[d] * dinv[f]
+                        diag += cond
+                        nbr = pidp[pq + pstride[d]] if up else pidp[pq - pstride[d]]
+                        if nbr >= 0:
+                            if mode == 0:
+                                off += cond * x[nbr]
+                            elif mode == 2:
+                                c += 1
+                            elif mode == 3:
+                                indices[k] = nbr
+                                data[k] = -cond
+                                k += 1
+                if mode == 0:
+                    out[row] = diag * x[row] - off
+                elif mode == 1:
+                    out[row] = diag
+                elif mode == 2:
+                    counts[row] = c
+                else:
+                    indices[indptr[row]] = row
+                    data[indptr[row]] = diag
+    return out
+
+
+# ---------------------------------------------------------------- aggregation and Galerkin product
+
+@nb.njit(inline="always")
+def _find(parent, i):
+    r = i
+    while parent[r] != r:
+        r = parent[r]
+    while parent[i] != r:          # path compression
+        j = parent[i]
+        parent[i] = r
+        i = j
+    return r
+
+
+@nb.njit(cache=True)
+def aggregate(indptr, indices, block):
+    """Split the unknowns of each block into their connected components (the aggregates).
+
+    Two unknowns of one block are joined when the matrix couples them; no
+    aggregate joins unknowns that are not connected inside their block, so
+    pores that do not touch are never merged.  Aggregates are numbered in the
+    order of their first (lowest) unknown.
+
+    Returns
+    -------
+    agg : int32 ndarray
+        Aggregate of every unknown.
+    nc : int
+        Number of aggregates.
+    cblock : ndarray
+        Block of every aggregate.
+    """
+    n = block.shape[0]
+    parent = np.arange(n).astype(np.int32)
+    for i in range(n):
+        bi = block[i]
+        for k in range(indptr[i], indptr[i + 1]):
+            j = indices[k]
+            if j != i and block[j] == bi:
+                ri = _find(parent, i)
+                rj = _find(parent, j)
+                if ri != rj:
+                    if ri < rj:
+                        parent[rj] = ri
+                    else:
+                        parent[ri] = rj
+    agg = np.empty(n, np.int32)
+    nc = 0
+    for i in range(n):
+        r = _find(parent, i)
+        if r == i:
+            agg[i] = nc
+            nc += 1
+        else:
+            agg[i] = agg[r]         # r < i: already numbered
+    cblock = np.empty(nc, block.dtype)
+    for i in range(n):
+        cblock[agg[i]] = block[i]
+    return agg, nc, cblock
+
+
+@nb.njit(cache=True)
+def members(agg, nc):
+    """Unknowns of each aggregate: ``order[start[I]:start[I + 1]]`` (a counting sort)."""
+    start = np.zeros(nc + 1, np.int64)
+    for i in range(agg.shape[0]):
+        start[agg[i] + 1] += 1
+    for I in range(nc):
+        start[I + 1] += start[I]
+    fill = start[:-1].copy()
+    order = np.empty(agg.shape[0], np.int32)
+    for i in range(agg.shape[0]):
+        I = agg[i]
+        order[fill[I]] = i
+        fill[I] += 1
+    return start, order
+
+
+@nb.njit(parallel=True, cache=True)
+def galerkin(indptr, indices, data, agg, start, order, nc):
+    """``P^T A P`` for the piecewise-constant prolongation ``P`` of ``agg`` (CSR, sorted columns)."""
+    counts = np.zeros(nc + 1, np.int64)
+    for I in nb.prange(nc):
+        m = 0
+        for t in range(start[I], start[I + 1]):
+            i = order[t]
+            m += indptr[i + 1] - indptr[i]
+        cols = np.empty(m, np.int32)
+        m = 0
+        for t in range(start[I], start[I + 1]):
+            i = order[t]
+            for k in range(indptr[i], indptr[i + 1]):
+                cols[m] = agg[indices[k]]
+                m += 1
+        cols.sort()
+        u = 0
+        for t in range(m):
+            if t == 0 or cols[t] != cols[t - 1]:
+                u += 1
+        counts[I + 1] = u
+    cptr = np.cumsum(counts)
+    cidx = np.empty(cptr[-1], np.int32)
+    cval = np.zeros(cptr[-1])
+    for I in nb.prange(nc):
+        m = 0
+        for t in range(start[I], start[I + 1]):
+            i = order[t]
+            m += indptr[i + 1] - indptr[i]
+        cols = np.empty(m, np.int32)
+        vals = np.empty(m)
+        m = 0
+        for t in range(start[I], start[I + 1]):
+            i = order[t]
+            for k in range(indptr[i], indptr[i + 1]):
+                cols[m] = agg[indices[k]]
+                vals[m] = data[k]
+                m += 1
+        perm = np.argsort(cols, kind="mergesort")   # stable: the sums in one order every run
+        base = cptr[I]
+        u = -1
+        last = -1
+        for t in range(m):
+            j = cols[perm[t]]
+            if j != last:
+                u += 1
+                cidx[base + u] = j
+                last = j
+            cval[base + u] += vals[perm[t]]
+    return cptr, cidx, cval
+
+
+@nb.njit(parallel=True, cache=True)
+def restrict(r, start, order, out):
+    """``out = P^T r``: the sum of ``r`` over each aggregate."""
+    for I in nb.prange(start.shape[0] - 1):
+        s = 0.0
+        for t in range(start[I], start[I + 1]):
+            s += r[order[t]]
+        out[I] = s
+    return out
+
+
+@nb.njit(parallel=True, cache=True)
+def prolong_add(e, agg, x):
+    """``x += P e``."""
+    for i in nb.prange(x.shape[0]):
+        x[i] += e[agg[i]]
+    return x
+
+
+# ---------------------------------------------------------------- smoother and vector kernels
+
+@nb.njit(parallel=True, cache=True)
+def csr_diagonal(indptr, indices, data, out):
+    """The diagonal of a CSR matrix."""
+    for i in nb.prange(indptr.shape[0] - 1):
+        for k in range(indptr[i], indptr[i + 1]):
+            if indices[k] == i:
+                out[i] += data[k]
+    return out
+
+
+@nb.njit(parallel=True, cache=True)
+def csr_matvec(indptr, indices, data, x, out):
+    """``out = A x`` for a CSR matrix (rows in parallel)."""
+    for i in nb.prange(indptr.shape[0] - 1):
+        s = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            s += data[k] * x[indices[k]]
+        out[i] = s
+    return out
+
+
+@nb.njit(parallel=True, cache=True)
+def cheb_first(b, dinv, scale, d, x, r, from_zero):
+    """First Chebyshev step: ``r = b - A x`` given in ``r`` (or ``b`` when ``from_zero``);
+    ``d = scale D^-1 r``, ``x += d`` (``x = d`` from zero)."""
+    for i in nb.prange(b.shape[0]):
+        ri = b[i] if from_zero else r[i]
+        r[i] = ri
+        di = scale * dinv[i] * ri
+        d[i] = di
+        x[i] = di if from_zero else x[i] + di
+    return x
+
+
+@nb.njit(parallel=True, cache=True)
+def cheb_next(ad, dinv, c1, c2, d, x, r):
+    """Later Chebyshev steps: ``r -= A d``; ``d = c1 d + c2 D^-1 r``; ``x += d``."""
+    for i in nb.prange(x.shape[0]):
+        ri = r[i] - ad[i]
+        r[i] = ri
+        di = c1 * d[i] + c2 * dinv[i] * ri
+        d[i] = di
+        x[i] += di
+    return x
+
+
+@nb.njit(parallel=True, cache=True)
+def residual(b, ax, out):
+    """``out = b - ax``."""
+    for i in nb.prange(b.shape[0]):
+        out[i] = b[i] - ax[i]
+    return out
+
+
+@nb.njit(parallel=True, cache=True)
+def dot(x, y):
+    """``x . y`` summed by fixed chunks: the same bits whatever the thread count."""
+    n = x.shape[0]
+    nch = (n + _CHUNK - 1) // _CHUNK
+    part = np.zeros(nch)
+    for c in nb.prange(nch):
+        s = 0.0
+        for i in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            s += x[i] * y[i]
+        part[c] = s
+    s = 0.0
+    for c in range(nch):
+        s += part[c]
+    return s
+
+
+@nb.njit(parallel=True, cache=True)
+def axpby(a, x, b, y, out):
+    """``out = a x + b y``."""
+    for i in nb.prange(x.shape[0]):
+        out[i] = a * x[i] + b * y[i]
+    return out

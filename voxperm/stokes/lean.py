@@ -1,0 +1,218 @@
+"""The lean Stokes solver: matrix-free MAC operators, aggregation multigrid, bounded FGMRES.
+
+Nothing of the fine level is assembled during the solve.  The system is
+:class:`~voxperm.stokes.operators.MacOperator` (about 20 B per voxel); the
+preconditioner is the block upper-triangular one of
+:mod:`voxperm.stokes.precond`,
+
+    p = -S~^-1 r_p,      u = A~^-1 (r_u - G p),
+
+with one K-cycle of :class:`~voxperm.stokes.multigrid.AggregationMG` per
+velocity component for ``A~^-1`` and, for ``S~^-1`` (``schur='lsc'``, the
+default), the scaled least-squares commutator
+``L^-1 (G^T D^-1 A D^-1 G) L^-1`` with ``L = G^T D^-1 G`` applied
+matrix-free and inverted by the same multigrid.  The fine levels' CSR rows
+exist only while their first coarse level is formed.
+
+The cycles are nonlinear (K-cycles), so the Krylov method is flexible GMRES
+(:func:`voxperm.stokes.krylov.gmres` with the preconditioned vectors kept);
+its restart is chosen from a memory budget of ``KRYLOV_BYTES_PER_VOXEL``
+(:func:`restart_for`).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import InputError
+from .krylov import Workspace
+from .multigrid import DTYPE, AggregationMG, work_vectors
+from .precond import SCHUR_CHOICES
+
+__all__ = ["LeanPreconditioner", "KRYLOV_BYTES_PER_VOXEL", "restart_for", "lean_workspace"]
+
+KRYLOV_BYTES_PER_VOXEL = 40
+"""Memory budget of the FGMRES basis, bytes per voxel of the image."""
+
+MIN_RESTART, MAX_RESTART = 8, 40
+
+
+def restart_for(dofs: int, voxels: int, single: bool = True,
+                budget: float = KRYLOV_BYTES_PER_VOXEL) -> int:
+    """FGMRES restart whose basis fits ``budget`` bytes per voxel.
+
+    Each step keeps one orthonormal vector and one preconditioned vector
+    (float32 each at ``rtol >= 1e-6``, float64 below).
+
+    Parameters
+    ----------
+    dofs : int
+        Unknowns of the system.
+    voxels : int
+        Voxels of the image.
+    single : bool
+        Single-precision basis.
+    budget : float
+        Bytes per voxel.
+
+    Returns
+    -------
+    int
+        Between ``MIN_RESTART`` (8) and ``MAX_RESTART`` (40).
+
+    Examples
+    --------
+    >>> restart_for(730_000, 1_000_000)
+    8
+    >>> restart_for(100_000, 1_000_000)
+    40
+    """
+    per_step = (8 if single else 16) * max(dofs, 1)
+    return int(min(MAX_RESTART, max(MIN_RESTART, budget * voxels // per_step - 1)))
+
+
+def lean_workspace(dofs: int, voxels: int, single: bool = True, restart: int | None = None) -> Workspace:
+    """The FGMRES basis of a lean solve (see :func:`restart_for`).
+
+    Parameters
+    ----------
+    dofs, voxels : int
+    single : bool
+    restart : int, optional
+        Overrides the budget's choice.
+
+    Returns
+    -------
+    Workspace
+    """
+    dt = np.float32 if single else np.float64
+    m = restart_for(dofs, voxels, single) if restart is None else int(restart)
+    return Workspace(dofs, m, z_dtype=dt, v_dtype=dt)
+
+
+class LeanPreconditioner:
+    """Block-triangular multigrid preconditioner of a :class:`~voxperm.stokes.operators.MacOperator`.
+
+    Parameters
+    ----------
+    op : MacOperator
+    schur : {'lsc', 'simple', 'identity'}
+        Pressure Schur-complement approximation (as in :mod:`voxperm.stokes.precond`).
+
+    Attributes
+    ----------
+    setup_seconds : float
+    precision : str
+        ``'single'``: the cycles run in float32 (:data:`~voxperm.stokes.multigrid.DTYPE`).
+    """
+
+    precision = "single"
+    accepts_single = True
+
+    def __init__(self, op, schur: str = "lsc"):
+        if schur not in SCHUR_CHOICES:
+            raise InputError(f"unknown Schur approximation {schur!r}: use one of {SCHUR_CHOICES}")
+        t0 = time.perf_counter()
+        self.op, self.schur = op, schur
+        self.n_u, self.n_p = list(op.n_u), op.n_p
+        self._off = np.cumsum([0] + self.n_u)
+        self._work = work_vectors(max(self.n_u + [self.n_p]))
+        self.dinv, self.vel = [], []
+        for d in range(3):
+            diag = op.diagonal(d)
+            self.dinv.append((1.0 / diag).astype(DTYPE))
+            self.vel.append(self._mg_velocity(d, diag) if diag.size else None)
+            del diag
+        self.lap = None
+        if schur != "identity" and self.n_p:
+            ldiag = op.laplacian_diagonal(self.dinv)
+            csr = op.laplacian_matrix(self.dinv)
+            block, bshape = op.blocks(None)
+            self.lap = AggregationMG(lambda x, out: op.laplacian(self.dinv, x, out),
+                                     (1.0 / ldiag).astype(DTYPE), csr, block, bshape, self._work)
+            del ldiag, csr, block
+        # work vectors: LSC's velocity products, then r_u - G p; the pressure's two stages
+        self._t = [np.empty(n, DTYPE) for n in self.n_u]
+        self._s = np.empty(max(self.n_u), DTYPE)
+        self._p = np.empty(self.n_p, DTYPE)
+        self._p2 = np.empty(self.n_p, DTYPE)
+        self._r32 = self._o32 = None     # a double residual's single copy (rtol < 1e-6 only)
+        self.setup_seconds = time.perf_counter() - t0
+
+    def _mg_velocity(self, d, diag):
+        op = self.op
+        csr = op.viscous_matrix(d, diag)
+        block, bshape = op.blocks(d)
+        return AggregationMG(lambda x, out: op.viscous(d, x, out), self.dinv[d], csr, block, bshape,
+                             self._work)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the hierarchies, the diagonals and the work vectors."""
+        n = sum(m.nbytes for m in self.vel if m is not None)
+        n += 0 if self.lap is None else self.lap.nbytes
+        arrs = self.dinv + self._t + self._work + [self._s, self._p, self._p2, self._r32, self._o32]
+        return int(n + sum(a.nbytes for a in arrs if a is not None))
+
+    def matvec(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The saddle-point operator (:meth:`MacOperator.matvec`); ``x`` may be float32."""
+        return self.op.matvec(x, out)
+
+    def schur_inverse(self, rp: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Approximate ``(G^T A^-1 G)^-1 rp`` into ``out`` (float32)."""
+        if self.schur == "identity" or self.lap is None:
+            return np.divide(rp, float(np.prod(self.op.spacing)), out=out)
+        if self.schur == "simple":
+            return self.lap(rp, out=out)
+        op = self.op
+        y = self.lap(rp, out=self._p)
+        for d in range(3):
+            if self.n_u[d]:
+                t = op.gradient(d, y, out=self._t[d])
+                t *= self.dinv[d]
+                s = op.viscous(d, t, out=self._s[:self.n_u[d]])
+                np.multiply(s, self.dinv[d], out=t)
+        op.divergence(self._t, out=self._p2)
+        return self.lap(self._p2, out=out)
+
+    def apply(self, r: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Apply the preconditioner to a residual (velocities then pressures).
+
+        The cycles run in single precision: a float64 ``r`` is rounded first and
+        the result widened into a float64 ``out``.
+
+        Parameters
+        ----------
+        r : ndarray
+            float32 or float64.
+        out : ndarray, optional
+            float32 or float64; default float32.
+
+        Returns
+        -------
+        ndarray
+        """
+        if r.dtype != DTYPE:
+            if self._r32 is None:
+                self._r32 = np.empty(self.op.dofs, DTYPE)
+            np.copyto(self._r32, r)
+            r = self._r32
+        final = out
+        if out is None or out.dtype != DTYPE:
+            if out is not None and self._o32 is None:
+                self._o32 = np.empty(self.op.dofs, DTYPE)
+            out = np.empty(self.op.dofs, DTYPE) if out is None else self._o32
+        nu = self._off[-1]
+        p = self.schur_inverse(r[nu:], out[nu:])
+        np.negative(p, out=p)
+        for d in range(3):
+            if not self.n_u[d]:
+                continue
+            t = self.op.gradient(d, p, out=self._t[d])
+            np.subtract(r[self._off[d]:self._off[d + 1]], t, out=t)
+            self.vel[d](t, out=out[self._off[d]:self._off[d + 1]])
+        if final is not None and final is not out:
+            np.copyto(final, out)
+            return final
+        return out
