@@ -155,6 +155,59 @@ def laplacian_apply(pruns, pidp, pstride, fid0, fid1, fid2, fstrides, g2, dinv0,
     return out
 
 
+@nb.njit(parallel=True, cache=True)
+def laplacian_coefficients(pruns, pidp, pstride, fid0, fid1, fid2, fstrides, g2, dinv0, dinv1, dinv2,
+                           cup, diag):
+    """The compact form of ``L`` (see :func:`laplacian_apply`): per pressure unknown the
+    conductance of its face above along each axis (``cup``, 0 where that face is no
+    unknown) and its diagonal."""
+    for r in nb.prange(pruns.shape[0]):
+        i0, i1, s2, length, row0 = pruns[r, 0], pruns[r, 1], pruns[r, 2], pruns[r, 3], pruns[r, 4]
+        for t in range(length):
+            i2 = s2 + t
+            row = row0 + t
+            dg = 0.0
+            for d in range(3):
+                if d == 0:
+                    dinv = dinv0
+                elif d == 1:
+                    dinv = dinv1
+                else:
+                    dinv = dinv2
+                cup[row, d] = 0.0
+                for up in (False, True):
+                    f = _face_of(fid0, fid1, fid2, fstrides, i0, i1, i2, d, up)
+                    if f >= 0:
+                        cond = g2[d] * dinv[f]
+                        dg += cond
+                        if up:
+                            cup[row, d] = cond
+            diag[row] = dg
+    return diag
+
+
+@nb.njit(parallel=True, cache=True)
+def laplacian_compact_apply(pruns, pidp, pstride, cup, diag, x, out):
+    """``out = L x`` from :func:`laplacian_coefficients`: the conductance to the voxel
+    below along ``d`` is that voxel's ``cup[., d]``."""
+    for r in nb.prange(pruns.shape[0]):
+        i0, i1, s2, length, row0 = pruns[r, 0], pruns[r, 1], pruns[r, 2], pruns[r, 3], pruns[r, 4]
+        pq0 = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (s2 + 1)
+        for t in range(length):
+            pq = pq0 + t
+            row = row0 + t
+            off = 0.0
+            for d in range(3):
+                up = pidp[pq + pstride[d]]
+                if up >= 0:
+                    off += cup[row, d] * x[up]
+                lo = pidp[pq - pstride[d]]
+                if lo >= 0:
+                    off += cup[lo, d] * x[lo]
+            out[row] = diag[row] * x[row] - off
+    return out
+
+
 # ---------------------------------------------------------------- aggregation and Galerkin product
 
 @nb.njit(inline="always")

@@ -183,6 +183,28 @@ class Workspace:
             worker.join()
 
 
+def _projector(ws):
+    """One classical Gram-Schmidt pass ``project(k, w)`` against ``ws.V[:k]``: BLAS for a
+    double basis (one work vector, made once: temporaries would cost page faults every
+    iteration), numba kernels summing in double for a float32 one."""
+    V = ws.V
+    if V.dtype == np.float64:
+        if ws.tmp is None:
+            ws.tmp = np.empty(ws.n)
+        tmp = ws.tmp
+
+        def project(k, w):
+            h = V[:k] @ w
+            w -= np.dot(h, V[:k], out=tmp)
+            return h
+    else:
+        def project(k, w):
+            h = basis_dot(V, k, w, np.empty(k))
+            basis_subtract(V, k, h, w)
+            return h
+    return project
+
+
 def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, callback=None,
           z_dtype=None, reorthogonalise=True, workspace=None):
     """Solve ``K x = b`` with right-preconditioned restarted GMRES.
@@ -243,20 +265,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
     m, V, Z = ws.restart, ws.V, ws.Z
     if V.dtype != np.float64 and Z is None:
         raise InputError("a single-precision GMRES basis needs the flexible form (z_dtype)")
-    if V.dtype == np.float64:
-        if ws.tmp is None:   # one work vector: temporaries would cost page faults every iteration
-            ws.tmp = np.empty(n)
-        tmp = ws.tmp
-
-        def project(k, w):   # one classical Gram-Schmidt pass against V[:k] (BLAS)
-            h = V[:k] @ w
-            w -= np.dot(h, V[:k], out=tmp)
-            return h
-    else:
-        def project(k, w):   # the same with a float32 basis, summed in double
-            h = basis_dot(V, k, w, np.empty(k))
-            basis_subtract(V, k, h, w)
-            return h
+    project = _projector(ws)
     it = 0
     rel = np.inf
     stop = False

@@ -30,12 +30,17 @@ from .krylov import Workspace
 from .multigrid import DTYPE, AggregationMG, work_vectors
 from .precond import SCHUR_CHOICES
 
-__all__ = ["LeanPreconditioner", "KRYLOV_BYTES_PER_VOXEL", "restart_for", "lean_workspace"]
+__all__ = ["LeanPreconditioner", "KRYLOV_BYTES_PER_VOXEL", "LEAN_STALL_WINDOW", "restart_for",
+           "lean_workspace"]
 
-KRYLOV_BYTES_PER_VOXEL = 40
+KRYLOV_BYTES_PER_VOXEL = 32
 """Memory budget of the FGMRES basis, bytes per voxel of the image."""
 
-MIN_RESTART, MAX_RESTART = 8, 40
+MIN_RESTART, MAX_RESTART = 5, 40
+
+LEAN_STALL_WINDOW = 100
+"""A lean solve whose residual falls by less than 10 % over this many iterations has
+stalled: :func:`~voxperm.stokes.permeability` then solves that axis with the assembled solver."""
 
 
 def restart_for(dofs: int, voxels: int, single: bool = True,
@@ -59,13 +64,13 @@ def restart_for(dofs: int, voxels: int, single: bool = True,
     Returns
     -------
     int
-        Between ``MIN_RESTART`` (8) and ``MAX_RESTART`` (40).
+        Between ``MIN_RESTART`` (5) and ``MAX_RESTART`` (40).
 
     Examples
     --------
     >>> restart_for(730_000, 1_000_000)
-    8
-    >>> restart_for(100_000, 1_000_000)
+    5
+    >>> restart_for(50_000, 1_000_000)
     40
     """
     per_step = (8 if single else 16) * max(dofs, 1)
@@ -124,14 +129,14 @@ class LeanPreconditioner:
             self.dinv.append((1.0 / diag).astype(DTYPE))
             self.vel.append(self._mg_velocity(d, diag) if diag.size else None)
             del diag
-        self.lap = None
+        self.lap, self._lcoef = None, ()
         if schur != "identity" and self.n_p:
-            ldiag = op.laplacian_diagonal(self.dinv)
+            self._lcoef = op.laplacian_coefficients(self.dinv)
             csr = op.laplacian_matrix(self.dinv)
             block, bshape = op.blocks(None)
-            self.lap = AggregationMG(lambda x, out: op.laplacian(self.dinv, x, out),
-                                     (1.0 / ldiag).astype(DTYPE), csr, block, bshape, self._work)
-            del ldiag, csr, block
+            self.lap = AggregationMG(lambda x, out: op.laplacian_compact(self._lcoef, x, out),
+                                     (1.0 / self._lcoef[1]).astype(DTYPE), csr, block, bshape, self._work)
+            del csr, block
         # work vectors: LSC's velocity products, then r_u - G p; the pressure's two stages
         self._t = [np.empty(n, DTYPE) for n in self.n_u]
         self._s = np.empty(max(self.n_u), DTYPE)
@@ -152,15 +157,40 @@ class LeanPreconditioner:
         """Bytes held by the hierarchies, the diagonals and the work vectors."""
         n = sum(m.nbytes for m in self.vel if m is not None)
         n += 0 if self.lap is None else self.lap.nbytes
-        arrs = self.dinv + self._t + self._work + [self._s, self._p, self._p2, self._r32, self._o32]
+        arrs = (self.dinv + self._t + self._work + list(self._lcoef)
+                + [self._s, self._p, self._p2, self._r32, self._o32])
         return int(n + sum(a.nbytes for a in arrs if a is not None))
 
     def matvec(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """The saddle-point operator (:meth:`MacOperator.matvec`); ``x`` may be float32."""
+        """The saddle-point operator (:meth:`MacOperator.matvec`).
+
+        Parameters
+        ----------
+        x : ndarray
+            float32 or float64.
+        out : ndarray, optional
+            float64, written in place.
+
+        Returns
+        -------
+        ndarray
+        """
         return self.op.matvec(x, out)
 
     def schur_inverse(self, rp: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """Approximate ``(G^T A^-1 G)^-1 rp`` into ``out`` (float32)."""
+        """Approximate ``(G^T A^-1 G)^-1 rp`` (LSC, SIMPLE-type or scaled identity).
+
+        Parameters
+        ----------
+        rp : float32 ndarray
+            Pressure part of a residual.
+        out : float32 ndarray
+            Written in place.
+
+        Returns
+        -------
+        ndarray
+        """
         if self.schur == "identity" or self.lap is None:
             return np.divide(rp, float(np.prod(self.op.spacing)), out=out)
         if self.schur == "simple":

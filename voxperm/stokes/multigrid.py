@@ -32,7 +32,7 @@ from .amg import _pinv
 
 __all__ = ["AggregationMG", "COARSEST", "CHEB_DEGREE", "CHEB_RANGE"]
 
-COARSEST = 4000
+COARSEST = 1000
 """Largest level solved directly (sparse LU); coarsening also stops where it
 would keep more than 90 % of a level's unknowns (isolated unknowns)."""
 
@@ -95,7 +95,16 @@ def _csr_level(indptr, indices, data):
 
 
 def work_vectors(n: int) -> list:
-    """Three work vectors for the finest level of hierarchies of up to ``n`` unknowns."""
+    """Three work vectors for the finest level of hierarchies of up to ``n`` unknowns.
+
+    Parameters
+    ----------
+    n : int
+
+    Returns
+    -------
+    list of 3 float32 ndarray
+    """
     return [np.empty(n, DTYPE) for _ in range(3)]
 
 

@@ -375,6 +375,51 @@ class MacOperator:
         out = np.empty(self.n_p, x.dtype) if out is None else out
         return self._laplacian(dinv, 0, x, out)
 
+    def laplacian_coefficients(self, dinv, dtype=np.float32) -> tuple:
+        """The compact form of :meth:`laplacian`'s ``L`` for :meth:`laplacian_compact`.
+
+        Per pressure unknown the conductance of its face above along each axis
+        and the diagonal: 16 bytes per pressure in float32, and a product that
+        reads neither the face grids nor ``dinv``.
+
+        Parameters
+        ----------
+        dinv : sequence of 3 ndarray
+        dtype : numpy dtype
+
+        Returns
+        -------
+        cup : (n_p, 3) ndarray
+        diag : (n_p,) ndarray
+        """
+        _, g = self._coef()
+        dinv = [_vec(a) for a in dinv]
+        cup = np.empty((self.n_p, 3), dtype)
+        diag = np.empty(self.n_p, dtype)
+        mgk.laplacian_coefficients(self._pruns, self._pidp, self._pstride, self._fidp[0], self._fidp[1],
+                                   self._fidp[2], np.stack(self._fstride), g ** 2, dinv[0], dinv[1],
+                                   dinv[2], cup, diag)
+        return cup, diag
+
+    def laplacian_compact(self, coefficients, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``L x`` from :meth:`laplacian_coefficients` (the same product as :meth:`laplacian`).
+
+        Parameters
+        ----------
+        coefficients : tuple
+            ``(cup, diag)``.
+        x : ndarray, shape (n_p,)
+        out : ndarray, optional
+
+        Returns
+        -------
+        ndarray, shape (n_p,)
+        """
+        x = _vec(x)
+        out = np.empty(self.n_p, x.dtype) if out is None else out
+        cup, diag = coefficients
+        return mgk.laplacian_compact_apply(self._pruns, self._pidp, self._pstride, cup, diag, x, out)
+
     def laplacian_diagonal(self, dinv) -> np.ndarray:
         """The diagonal of :meth:`laplacian`'s ``L``.
 

@@ -26,13 +26,13 @@ from ..io.images import ImageError, check_pore, parse_voxel_size
 from ..porespace import AXES, axis_indices, flowing_fluid, percolating_fluid_periodic
 from ..errors import InputError
 from ..units import peak_memory_mb
-from .lean import LeanPreconditioner, lean_workspace
+from .lean import LEAN_STALL_WINDOW, LeanPreconditioner, lean_workspace
 from .mac import assemble
 from .operators import mac_operator
 from .precond import precision_for
 from .results import (P_ATM, AxisResult, PermeabilityResult, Refinement, _check_positive, _drive,
                       _Flow, thin_channel_fraction)
-from .solver import build_preconditioner, krylov_workspace, solve_system
+from .solver import ConvergenceError, build_preconditioner, krylov_workspace, solve_system
 
 __all__ = ["Refinement", "AxisResult", "PermeabilityResult", "permeability", "P_ATM", "SOLVERS"]
 
@@ -89,7 +89,10 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
         The serial solver: ``'assembled'`` (CSR blocks, pyamg hierarchies;
         :mod:`voxperm.stokes.solver`) or ``'lean'`` (matrix-free operators and
         aggregation multigrid, a fraction of the memory; :mod:`voxperm.stokes.lean`).
-        Both solve the same discrete system.
+        Both solve the same discrete system.  Where the lean solve stalls (the
+        residual falls by less than 10 % over ``LEAN_STALL_WINDOW`` = 100
+        iterations) or diverges, that axis is solved again with the assembled
+        solver and its ``message`` says so (``AxisResult.solver`` names the solver used).
 
     Returns
     -------
@@ -155,20 +158,33 @@ def permeability(pore, voxel_size, axis="z", bc: str = "walls", *, viscosity: fl
                 message=f"image does not percolate along {name}: k = 0")
             continue
         key = conn.tobytes() if bc == "periodic" else None
+        used, note = ("lean" if lean else "assembled"), ""
+        system = None
         if lean:
-            system, x, info = solver.solve_image(conn, bc, a, spacing, wall, key, name)
-        else:
+            try:
+                system, x, info = solver.solve_image(conn, bc, a, spacing, wall, key, name)
+            except ConvergenceError as e:
+                if e.info is None or e.info.reason not in ("stalled", "diverged"):
+                    raise
+                solver.cache = {}
+                used = "assembled"
+                note = (f"the lean solver {e.info.reason} after {e.info.iterations} iterations "
+                        f"(relative residual {e.info.relative_residual:.1e}): solved with the assembled "
+                        "solver")
+        if system is None:
             if bc == "walls":
                 system = assemble(conn, "walls", axis=a, spacing=spacing, wall=wall)
             else:
                 system = assemble(conn, "periodic", force=a, spacing=spacing, wall=wall)
-            x, info = solver.solve(system, key, name)
+            fallback = solver if not lean else _AxisSolver(rtol, maxiter, schur, progress, reuse=False)
+            x, info = fallback.solve(system, key, name)
         us, p = system.split(x)
         m = flow.measure(system, us, a)
         if tensor is not None:
             tensor[:, a] = m["column"]
         results[name] = flow.axis_result(name, m, info, float(conn.sum()) / pore.size,
-                                         time.perf_counter() - t0, thin_channel_fraction(system, us[a], a))
+                                         time.perf_counter() - t0, thin_channel_fraction(system, us[a], a),
+                                         solver=used, note=note)
         if return_fields:
             fields[name] = flow.fields(system, us, p, m["L_ref"])
     return PermeabilityResult(shape=tuple(pore.shape), voxel_size_m=vs, porosity=float(pore.mean()),
@@ -253,7 +269,7 @@ class _LeanAxisSolver:
         b = op.rhs(force=a) if bc == "periodic" else op.rhs()
         x, info = solve_system(op, rtol=self.rtol, maxiter=self.maxiter, schur=self.schur,
                                preconditioner=pre, progress=self.progress, label=name,
-                               workspace=ws, rhs=b)
+                               workspace=ws, rhs=b, stall_window=LEAN_STALL_WINDOW)
         del b
         info.setup_seconds += setup
         return op, x, info

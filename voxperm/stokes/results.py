@@ -98,6 +98,8 @@ class AxisResult:
         Gas form: volumetric flow at the reference pressure and at the outlet.
     refinement : Refinement, optional
         The resolution study, when one was run.
+    solver : str
+        The serial solver that produced k (``'assembled'`` or ``'lean'``; empty for PETSc).
     """
 
     axis: str
@@ -123,6 +125,7 @@ class AxisResult:
     flux_reference_m3s: float | None = None
     flux_outlet_at_p_out_m3s: float | None = None
     refinement: Refinement | None = None
+    solver: str = ""
 
     def to_dict(self) -> dict:
         """The axis in the JSON schema: every field but ``axis``, the refinement's
@@ -384,7 +387,7 @@ class _Flow:
         return dict(L_ref=L_ref, A_ref=A_ref, q_in=q_in, q_out=q_out, k_ref=k_ref, k_mv=k_mv,
                     column=column, spread=spread)
 
-    def axis_result(self, name, m, info, cporo, seconds, thin):
+    def axis_result(self, name, m, info, cporo, seconds, thin, solver="", note=""):
         """The :class:`AxisResult` of one solved axis (``thin``: :func:`thin_channel_fraction`)."""
         h_ref, mu, drive = self.h_ref, self.mu, self.drive
         k = m["k_ref"] * h_ref**2
@@ -398,6 +401,8 @@ class _Flow:
             message = (f"{thin:.0%} of the flow along {name} passes through one-voxel-wide "
                        "channels, where the MAC scheme over-predicts k (up to 3.6x): image at a "
                        "finer voxel size, or check the error with `refine` 2")
+        if note:
+            message = f"{note}; {message}" if message else note
         if self.fluid == "gas":
             q0 = k * scale
             gas = dict(flux_reference_m3s=q0, flux_outlet_at_p_out_m3s=q0 * P_ATM / self.p_out)
@@ -411,7 +416,7 @@ class _Flow:
             flux_in_m3s=(q_in / q_out) * k * scale if q_out else 0.0,
             flux_out_m3s=k * scale, mass_balance_error=float(m["spread"]),
             reynolds=self.rho * q_darcy * np.sqrt(k) / mu, message=message,
-            thin_channel_fraction=thin, tensor_column_m2=m["column"], **gas)
+            thin_channel_fraction=thin, tensor_column_m2=m["column"], solver=solver, **gas)
 
     def fields(self, system, us, p, L_ref):
         """Cell-centred velocity (m/s) and pressure (Pa) of one solved axis."""

@@ -128,6 +128,35 @@ class _Monitor:
         return self.reason is not None
 
 
+def _true_residual(matvec, b, x):
+    """``||b - K x||`` in the operator's work vector (no new vector at the solve's peak)."""
+    r = matvec(x)
+    np.subtract(b, r, out=r)
+    return float(np.linalg.norm(r))
+
+
+def _products(P, ws, n):
+    """``matvec`` and ``precond`` for GMRES, writing into work vectors of their own (no
+    allocation per iteration, see :mod:`voxperm.stokes.krylov`).  A preconditioner that
+    takes float32 vectors (``accepts_single``) writes into a buffer of the stored vectors'
+    type; the assembled one works on float64 copies of a float32 basis vector."""
+    single_in = getattr(P, "accepts_single", False)
+    kbuf = np.empty(n)
+    mbuf = np.empty(n, ws.Z.dtype if (single_in and ws.Z is not None) else np.float64)
+    vbuf = np.empty(n) if (ws.V.dtype != np.float64 and not single_in) else None
+
+    def matvec(v):
+        return P.matvec(v, out=kbuf)
+
+    def precond(v):
+        if vbuf is not None:
+            np.copyto(vbuf, v)
+            v = vbuf
+        return P.apply(v, out=mbuf)
+
+    return matvec, precond
+
+
 def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int | None = None,
                  schur: str = "lsc", preconditioner: StokesPreconditioner | None = None,
                  progress: bool = False, stall_window: int = 300, label: str = "",
@@ -197,25 +226,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
                          f"not fit this solve ({b.size}, {z_dtype}): make it with krylov_workspace")
     P = preconditioner or build_preconditioner(system, schur, precision, ws)
     info.setup_seconds = time.perf_counter() - t0
-    # the operator and the preconditioner write into work vectors of their own:
-    # no allocation per iteration (see voxperm.stokes.krylov)
-    n = b.size
-    # a preconditioner that takes float32 vectors (accepts_single) writes into a buffer of
-    # the stored vectors' type; the assembled one works on float64 copies
-    single_in = getattr(P, "accepts_single", False)
-    kbuf = np.empty(n)
-    mbuf = np.empty(n, ws.Z.dtype if (single_in and ws.Z is not None) else np.float64)
-
-    def matvec(v):
-        return P.matvec(v, out=kbuf)
-
-    vbuf = np.empty(n) if (ws.V.dtype != np.float64 and not single_in) else None
-
-    def precond(v):
-        if vbuf is not None:   # a float32 basis vector: widen into a buffer, no allocation
-            np.copyto(vbuf, v)
-            v = vbuf
-        return P.apply(v, out=mbuf)
+    matvec, precond = _products(P, ws, b.size)
 
     bar = None
     if progress:
@@ -233,7 +244,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
                 break
             x, _, _ = gmres(matvec, precond, b, x0=x, rtol=rtol, maxiter=left, callback=mon,
                             reorthogonalise=z_dtype is None, workspace=ws)
-            res = float(np.linalg.norm(b - matvec(x))) / bnorm if np.all(np.isfinite(x)) else float("nan")
+            res = _true_residual(matvec, b, x) / bnorm if np.all(np.isfinite(x)) else float("nan")
             if res <= rtol or mon.reason:
                 break
     finally:

@@ -1,0 +1,221 @@
+"""The lean solver (matrix-free operators, aggregation multigrid) against the assembled solver
+and against analytic results.
+
+The two solvers solve the same discrete MAC system by different methods (CSR
+blocks with pyamg's Ruge-Stuben hierarchies; matrix-free products with
+aggregation multigrid), so at ``rtol`` 1e-8 their k must agree to well below
+the discretisation error: 1e-6 relative is the bound the solver contract
+states (two solutions each within 1e-8 of the exact discrete one, times the
+condition of k as a linear functional, stay far inside it).
+"""
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from conftest import ROOT, slit, square_duct_k
+from voxperm.generators import random_sphere_pack, sc_sphere_array
+from voxperm.porespace import flowing_fluid
+from voxperm.stokes import permeability
+from voxperm.stokes import _multigrid as mgk
+from voxperm.stokes.lean import LeanPreconditioner, restart_for
+from voxperm.stokes.mac import assemble
+from voxperm.stokes.multigrid import AggregationMG
+from voxperm.stokes.operators import mac_operator
+
+SAME = 1e-6
+
+
+def _both(im, **kw):
+    a = permeability(im, 1e-6, rtol=1e-8, **kw)
+    b = permeability(im, 1e-6, rtol=1e-8, solver="lean", **kw)
+    return a, b
+
+
+def _random_image(rng, shape, porosity):
+    return rng.random(shape) < porosity
+
+
+@pytest.mark.parametrize("bc,axis", [("walls", "x"), ("walls", "y"), ("walls", "z"), ("periodic", "all")])
+def test_same_k_as_assembled_on_a_pack(bc, axis):
+    im = random_sphere_pack((28, 30, 32), 9.0, 0.55, seed=4)
+    a, b = _both(im, bc=bc, axis=axis)
+    assert b.solver == "lean" and a.solver == "assembled"
+    for name in a.axes:
+        assert a.axes[name].k_m2 == pytest.approx(b.axes[name].k_m2, rel=SAME)
+        assert b.axes[name].relative_residual <= 1e-8
+    if bc == "periodic":
+        ta, tb = np.array(a.tensor_m2), np.array(b.tensor_m2)
+        assert np.abs(ta - tb).max() <= SAME * np.abs(ta).max()
+
+
+@pytest.mark.parametrize("wall", ["corner", "mirror"])
+def test_same_k_with_anisotropic_voxels_and_either_wall_rule(wall):
+    im = random_sphere_pack((24, 24, 24), 8.0, 0.5, seed=7)
+    vs = (1e-6, 1.5e-6, 0.8e-6)
+    a = permeability(im, vs, axis="all", rtol=1e-8, wall=wall)
+    b = permeability(im, vs, axis="all", rtol=1e-8, wall=wall, solver="lean")
+    for name in a.axes:
+        assert a.axes[name].k_m2 == pytest.approx(b.axes[name].k_m2, rel=SAME)
+
+
+def test_sc_sphere_array_same_as_assembled():
+    a, b = _both(sc_sphere_array(24, 0.343), bc="periodic", axis="z")
+    assert a.axes["z"].k_m2 == pytest.approx(b.axes["z"].k_m2, rel=SAME)
+
+
+def test_plane_slit_and_duct_analytic():
+    # slit of H fluid layers: the MAC solution is the exact parabola shifted by f/8, mean
+    # (H^2 + 2) / 12 per fluid area (the derivation in test_analytic); only the solver
+    # tolerance (1e-11) and round-off separate them: 1e-8 relative
+    H = 16
+    r = permeability(slit(H), 1.0, axis="x", bc="periodic", solver="lean", rtol=1e-11)
+    assert r.axes["x"].k_m2 == pytest.approx(H / (H + 1) * (H * H + 2) / 12, rel=1e-8)
+    # an all-fluid box with walls is a square duct: the second-order scheme is within 1 % of
+    # the series solution at 32 voxels across (the bound test_analytic states for the scheme)
+    r = permeability(np.ones((32, 32, 32), bool), 1.0, axis="x", solver="lean", rtol=1e-9)
+    assert r.axes["x"].k_m2 == pytest.approx(square_duct_k(32), rel=1e-2)
+
+
+@pytest.mark.parametrize("name,bc", [("berea_64", "walls"), ("fiberform_64", "periodic")])
+def test_ct_subcubes_same_as_assembled(name, bc):
+    im = np.load(ROOT / "data" / f"{name}.npz")["im"].astype(bool)
+    a, b = _both(im[:40, :40, :40], bc=bc, axis="z")
+    assert a.axes["z"].k_m2 == pytest.approx(b.axes["z"].k_m2, rel=SAME)
+
+
+def test_hard_cases_converge():
+    rng = np.random.default_rng(3)
+    # uncorrelated random image just above the site-percolation threshold (0.3116)
+    im = _random_image(rng, (32, 32, 32), 0.34)
+    a, b = _both(im, bc="walls", axis="x")
+    assert a.axes["x"].percolates and b.axes["x"].converged
+    assert a.axes["x"].k_m2 == pytest.approx(b.axes["x"].k_m2, rel=SAME)
+    # one-voxel-wide channels only: a lattice of straight tubes along z joined by x links
+    tubes = np.zeros((17, 17, 12), bool)
+    tubes[::4, ::4, :] = True
+    tubes[:, ::4, ::3] = True
+    a, b = _both(tubes, bc="walls", axis="z")
+    assert a.axes["z"].k_m2 == pytest.approx(b.axes["z"].k_m2, rel=SAME)
+    # many disconnected clusters: parallel tubes that never touch (each its own pressure field)
+    sep = np.zeros((15, 15, 10), bool)
+    sep[1::3, 1::3, :] = True
+    sep[1::3, 1::3, 5] = False
+    sep[1::6, 1::6, 5] = True
+    a, b = _both(sep, bc="walls", axis="z")
+    assert a.axes["z"].k_m2 == pytest.approx(b.axes["z"].k_m2, rel=SAME)
+
+
+def test_aggregates_never_join_pores_that_do_not_touch():
+    # two parallel one-voxel tubes one voxel apart: every 2x2x2 block holds a piece of each,
+    # and they must stay two aggregates (two coarse unknowns) at every level
+    im = np.zeros((4, 4, 16), bool)
+    im[0, 0, :] = True
+    im[2, 0, :] = True       # blocks (0..1) and (2..3) along x: in different blocks
+    im[1, 2, :] = True       # same x-block as the first tube, not face-connected to it
+    fluid = flowing_fluid(im, 2)
+    op = mac_operator(fluid, "walls", axis=2)
+    A = assemble(fluid, "walls", axis=2).A[2].tocsr()
+    block, bshape = op.blocks(2)
+    agg, nc, _ = mgk.aggregate(A.indptr, A.indices.astype(np.int32), block)
+    fid = op.face_index[2]
+    for tube in [(0, 0), (2, 0), (1, 2)]:
+        ids = agg[fid[tube[0], tube[1], :]]
+        others = [agg[fid[t[0], t[1], :]] for t in [(0, 0), (2, 0), (1, 2)] if t != tube]
+        assert not set(ids) & set(np.concatenate(others))
+
+
+def test_galerkin_product_is_ptap():
+    rng = np.random.default_rng(1)
+    fluid = flowing_fluid(random_sphere_pack((20, 20, 20), 7.0, 0.5, seed=1), 0)
+    op = mac_operator(fluid, "walls", axis=0)
+    ip, ix, dv = op.viscous_matrix(0)
+    A = sp.csr_matrix((dv, ix, ip))
+    # the CSR rows equal the assembled block exactly
+    ref = assemble(fluid, "walls", axis=0).A[0].tocsr()
+    assert abs(A - ref).max() == 0
+    block, _ = op.blocks(0)
+    agg, nc, _ = mgk.aggregate(ip, ix, block)
+    start, order = mgk.members(agg, nc)
+    cp, ci, cd = mgk.galerkin(ip, ix, dv, agg, start, order, nc)
+    P = sp.csr_matrix((np.ones(agg.size), (np.arange(agg.size), agg)), shape=(agg.size, nc))
+    ref = (P.T @ A @ P).tocsr()
+    got = sp.csr_matrix((cd, ci, cp), shape=(nc, nc))
+    assert abs(got - ref).max() <= 1e-12 * abs(ref).max()
+    assert nc < A.shape[0] / 3          # the blocks do coarsen a pack
+    del rng
+
+
+def test_multigrid_alone_solves_a_velocity_block():
+    fluid = flowing_fluid(random_sphere_pack((24, 24, 24), 8.0, 0.55, seed=2), 2)
+    op = mac_operator(fluid, "walls", axis=2)
+    diag = op.diagonal(2)
+    mg = AggregationMG(lambda x, out: op.viscous(2, x, out), (1 / diag).astype(np.float32),
+                       op.viscous_matrix(2, diag), *op.blocks(2))
+    assert len(mg.sizes) >= 2
+    b = np.random.default_rng(0).random(op.n_u[2])
+    x = np.zeros_like(b)
+    for _ in range(10):                        # stationary iteration with the cycle
+        r = b - op.viscous(2, x)
+        x += mg(r.astype(np.float32))
+    # contraction well below 1 per cycle: 10 cycles reduce the residual by > 1e4
+    assert np.linalg.norm(b - op.viscous(2, x)) < 1e-4 * np.linalg.norm(b)
+
+
+def test_laplacian_forms_agree():
+    fluid = random_sphere_pack((20, 22, 18), 7.0, 0.5, seed=5)
+    for bc, axis in (("walls", 1), ("periodic", None)):
+        op = mac_operator(flowing_fluid(fluid, 1) if bc == "walls" else fluid, bc, axis=axis)
+        dinv = [1 / op.diagonal(d) for d in range(3)]
+        x = np.random.default_rng(2).random(op.n_p)
+        # L = G^T D^-1 G from the operator's own gradient and divergence
+        g = [op.gradient(d, x) * dinv[d] for d in range(3)]
+        ref = op.divergence(g)
+        assert np.allclose(op.laplacian(dinv, x), ref, rtol=1e-12, atol=1e-12 * abs(ref).max())
+        coef = op.laplacian_coefficients(dinv, np.float64)
+        assert np.allclose(op.laplacian_compact(coef, x), ref, rtol=1e-12, atol=1e-12 * abs(ref).max())
+        ip, ix, dv = op.laplacian_matrix(dinv)
+        L = sp.csr_matrix((dv, ix, ip))
+        assert np.allclose(L @ x, ref, rtol=1e-12, atol=1e-12 * abs(ref).max())
+
+
+def test_preconditioner_memory_is_small():
+    fluid = flowing_fluid(random_sphere_pack((48, 48, 48), 15.0, 0.6, seed=48), 2)
+    op = mac_operator(fluid, "walls", axis=2)
+    pre = LeanPreconditioner(op)
+    # hierarchies, diagonals, work vectors: under 60 B per unknown (the assembled solver's
+    # preconditioner keeps CSR copies and Ruge-Stuben hierarchies, hundreds per unknown)
+    assert pre.nbytes < 60 * op.dofs
+
+
+def test_restart_follows_the_budget():
+    assert restart_for(10 ** 6, 10 ** 6) == 5               # 32 B/voxel, 8 B per step: the floor
+    assert restart_for(10 ** 5, 10 ** 6) == 39
+    assert restart_for(10 ** 4, 10 ** 6) == 40
+    assert restart_for(10 ** 5, 10 ** 6, single=False) == 19
+
+
+def test_bad_solver_name():
+    with pytest.raises(ValueError, match="unknown solver"):
+        permeability(np.ones((4, 4, 4), bool), 1e-6, solver="fast")
+
+
+def test_a_stalled_lean_solve_falls_back_to_the_assembled_solver(monkeypatch):
+    import importlib
+
+    perm = importlib.import_module("voxperm.stokes.permeability")
+
+    def identity(self, r, out=None):      # no preconditioning: GMRES creeps on a saddle point
+        out = np.empty(r.size, r.dtype) if out is None else out
+        np.copyto(out, r)
+        return out
+
+    monkeypatch.setattr(perm, "LEAN_STALL_WINDOW", 3)
+    monkeypatch.setattr(LeanPreconditioner, "apply", identity)
+    im = random_sphere_pack((20, 20, 20), 7.0, 0.55, seed=9)
+    r = permeability(im, 1e-6, axis="z", solver="lean", rtol=1e-8)
+    z = r.axes["z"]
+    assert z.solver == "assembled" and "lean solver stalled" in z.message
+    assert "solved with the assembled solver" in z.message
+    ref = permeability(im, 1e-6, axis="z", rtol=1e-8)
+    assert z.k_m2 == pytest.approx(ref.axes["z"].k_m2, rel=1e-12)
+    assert ref.axes["z"].solver == "assembled" and not ref.axes["z"].message
