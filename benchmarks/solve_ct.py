@@ -18,9 +18,13 @@ import json
 import subprocess
 import sys
 import time
+import os
 from pathlib import Path
 
-BEREA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ct" / "berea_200.npz"
+# the full sample from VOXPERM_CT_DIR, else the in-repo 64^3 sub-cube
+_CT = os.environ.get("VOXPERM_CT_DIR")
+BEREA = (Path(_CT) / "berea_200.npz" if _CT and (Path(_CT) / "berea_200.npz").is_file()
+         else Path(__file__).resolve().parents[1] / "data" / "berea_64.npz")
 
 CHILD = r"""
 import json, sys, time, numpy as np

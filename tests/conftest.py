@@ -8,8 +8,9 @@ from voxperm.generators import sc_sphere_array
 from voxperm.stokes import permeability
 
 ROOT = Path(__file__).resolve().parents[1]
-# the full CT samples: VOXPERM_CT_DIR, by default shared/data/ct beside the repository
-CT_DIR = Path(os.environ.get("VOXPERM_CT_DIR", ROOT.parent / "shared" / "data" / "ct"))
+# the full CT samples: the folder VOXPERM_CT_DIR names (tests that need them skip, listed,
+# without it); the in-repo sub-cubes data/berea_64.npz and data/fiberform_64.npz always run
+CT_DIR = Path(os.environ.get("VOXPERM_CT_DIR", ROOT / "data" / "ct-samples-not-set"))
 BEREA = CT_DIR / "berea_200.npz"
 FIBERFORM = CT_DIR / "fiberform_100.tif"
 SAMPLE = ROOT / "data" / "sample_spheres.h5"

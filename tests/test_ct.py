@@ -41,7 +41,7 @@ def test_berea_full_xyz_isotropic(berea):
 
 def test_fiberform_tiff_threshold():
     if not FIBERFORM.exists():
-        pytest.skip(f"shared CT sample absent: {FIBERFORM}")
+        pytest.skip(f"CT sample absent: {FIBERFORM} (set VOXPERM_CT_DIR)")
     im = read_image(FIBERFORM, voxel_size=1.3e-6, threshold=90, pore="below")
     assert im.shape == (100, 100, 100)
     assert im.porosity == pytest.approx(0.833, abs=0.002)

@@ -71,3 +71,24 @@ def test_info_reports_the_estimate(tmp_path, capsys):
     assert main(["info", SAMPLE, "--json", str(out)]) == 0
     assert "a serial solve needs about" in capsys.readouterr().out
     assert json.loads(out.read_text())["solve_memory_bytes"] > 2e8
+
+
+def test_lean_model_and_solver_choice_in_the_cli(tmp_path, capsys):
+    # the lean model from the same counts: 220 MB + 130 B/unknown + 19 B/voxel
+    est = estimate_memory(np.ones((20, 20, 20), bool), axis=2)
+    lean = est.with_solver("lean")
+    assert lean.bytes == int(2.2e8 + 130 * est.dofs + 19 * 8000) and lean.dofs == est.dofs
+    assert estimate_memory(np.ones((20, 20, 20), bool), axis=2, solver="lean").bytes == lean.bytes
+    out = tmp_path / "info.json"
+    assert main(["info", SAMPLE, "--json", str(out)]) == 0
+    assert "with --solver lean" in capsys.readouterr().out
+    by = json.loads(out.read_text())["solve_memory_bytes_by_solver"]
+    assert by["lean"] < by["assembled"] / 3
+    # the limit applies to the solver asked for: 0.59 GB assembled, about 0.3 GB lean
+    assert main(["solve", SAMPLE, "--axis", "z", "--memory-limit", "450M", "--quiet"]) == 2
+    capsys.readouterr()
+    js = tmp_path / "k.json"
+    assert main(["solve", SAMPLE, "--axis", "z", "--memory-limit", "450M", "--quiet", "--solver", "lean",
+                 "--json", str(js)]) == 0
+    res = json.loads(js.read_text())
+    assert res["solver"] == "lean" and res["axes"]["z"]["solver"] == "lean"

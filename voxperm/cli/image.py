@@ -256,8 +256,10 @@ def _cmd_info(args):
     from ..stokes.memory import estimate_memory
 
     est = estimate_memory(im.pore, axis="all", bc=args.bc)
-    print(f"memory     a serial solve {est.describe()}")
+    lean = est.with_solver("lean")
+    print(f"memory     a serial solve {est.describe()}; about {lean.gb:.2g} GB with --solver lean")
     out["solve_memory_bytes"] = est.bytes
+    out["solve_memory_bytes_by_solver"] = {"assembled": est.bytes, "lean": lean.bytes}
     if args.json:
         write_json(args.json, out)
     return 0

@@ -30,7 +30,7 @@ from .mac import face_sides, pressure_unknowns
 __all__ = ["MemoryEstimate", "estimate_memory", "available_memory", "check_memory", "parse_size",
            "memory_limit", "COEFFICIENTS"]
 
-COEFFICIENTS = {"assembled": (2.2e8, 1010.0, 0.0), "lean": (2.6e8, 115.0, 20.0)}
+COEFFICIENTS = {"assembled": (2.2e8, 1010.0, 0.0), "lean": (2.2e8, 130.0, 19.0)}
 """Peak resident memory of a serial solve (``permeability``, walls or periodic,
 one axis) as ``base + per_dof * dofs + per_voxel * voxels`` bytes, by solver.
 
@@ -40,7 +40,15 @@ periodic) and the Berea sample (200^3, porosity 0.20): 877-1006 bytes per
 unknown above 220 MB; the model takes the largest, so it over-estimates by up to
 14 % (benchmarks/solve_memory.py, docs/benchmarks.md).  The per-unknown term is the FGMRES basis in
 float32, the AMG hierarchies and the CSR blocks the preconditioner keeps; the
-base is the interpreter with numpy, scipy, pyamg and numba's compiled kernels."""
+base is the interpreter with numpy, scipy, pyamg and numba's compiled kernels.
+
+The lean solver (:mod:`voxperm.stokes.lean`), measured the same way on the packs
+(porosity 0.40, 64^3-192^3), Berea 200^3 and FiberForm 100^3 along z: a least-squares
+fit gives 124 bytes per unknown and 18 per voxel above 220 MB; the model rounds both up,
+so it over-estimates the measured peaks by 3-7 % (``benchmarks/solve_lean.py``).  Per
+unknown: the FGMRES basis (11 float32 vectors at the restart of 5), the solution, right-hand
+side and product vectors, the multigrid hierarchies and diagonals; per voxel: the padded
+int32 number grids of the matrix-free operator and the image."""
 
 
 @dataclass
@@ -71,6 +79,21 @@ class MemoryEstimate:
     def gb(self) -> float:
         """:attr:`bytes` in GB (1e9 bytes)."""
         return self.bytes / 1e9
+
+    def with_solver(self, solver: str) -> "MemoryEstimate":
+        """The same unknowns under another solver's model (no recount).
+
+        Parameters
+        ----------
+        solver : str
+            Key of :data:`COEFFICIENTS`.
+
+        Returns
+        -------
+        MemoryEstimate
+        """
+        return MemoryEstimate(bytes=_model(solver, self.dofs, self.voxels), dofs=self.dofs,
+                              voxels=self.voxels, axis=self.axis, solver=solver)
 
     def describe(self) -> str:
         """One line: "needs about X GB (N unknowns along A, S solver)".
@@ -119,8 +142,7 @@ def estimate_memory(pore: np.ndarray, axis="z", bc: str = "walls", solver: str =
     InputError
         For a solver without a memory model.
     """
-    if solver not in COEFFICIENTS:
-        raise InputError(f"no memory model for solver {solver!r}: use one of {sorted(COEFFICIENTS)}")
+    _model(solver, 0, 0)
     pore = np.asarray(pore, bool)
     axes = axis_indices(axis)
     if bc == "periodic":                       # one system serves every forcing direction
@@ -130,9 +152,15 @@ def estimate_memory(pore: np.ndarray, axis="z", bc: str = "walls", solver: str =
         n = _dofs(pore, i, bc)
         if best is None or n > best[0]:
             best = (n, AXES[i])
+    return MemoryEstimate(bytes=_model(solver, best[0], pore.size), dofs=best[0], voxels=int(pore.size),
+                          axis=best[1], solver=solver)
+
+
+def _model(solver, dofs, voxels) -> int:
+    if solver not in COEFFICIENTS:
+        raise InputError(f"no memory model for solver {solver!r}: use one of {sorted(COEFFICIENTS)}")
     base, per_dof, per_voxel = COEFFICIENTS[solver]
-    nbytes = base + per_dof * best[0] + per_voxel * pore.size
-    return MemoryEstimate(bytes=int(nbytes), dofs=best[0], voxels=int(pore.size), axis=best[1], solver=solver)
+    return int(base + per_dof * dofs + per_voxel * voxels)
 
 
 def available_memory() -> int | None:

@@ -23,8 +23,6 @@ level is solved directly (sparse LU).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from . import _multigrid as kern
@@ -43,10 +41,15 @@ CHEB_RANGE = 6.0
 """Chebyshev smoothing acts on ``[LAMBDA_MAX / CHEB_RANGE, LAMBDA_MAX]``."""
 
 CHEB_DEGREE = 2
-"""Matrix products per smoothing sweep (one before, one after the coarse correction)."""
+"""Degree of each smoothing sweep (one sweep before, one after the coarse correction).
+
+Measured on Berea 128^3 along z (FGMRES iterations to 1e-6): degree 2 before and after
+23; degree 1 before and after 47; 3 and 3 21 but slower; 2 before and 1 after 42; no
+sweep after 76."""
 
 KCYCLE_TOL = 0.25
-"""The K-cycle's second step is skipped when the first reduced the residual below this."""
+"""The K-cycle's second step is skipped when the first reduced the residual below this
+(0.5: 27 instead of 23 iterations on Berea 128^3, no faster)."""
 
 
 DTYPE = np.float32

@@ -40,8 +40,7 @@ when ``rtol >= 1e-6`` (:func:`precision_for`): half the memory of the
 hierarchies, the same iterations; the Krylov method stays in double precision
 (flexible GMRES, :mod:`voxperm.stokes.krylov`).
 
-See ``../shared/notes/solver-calibration.md`` and ``benchmarks/`` for measured
-iteration counts.
+See ``benchmarks/`` and docs/benchmarks.md for measured iteration counts.
 """
 from __future__ import annotations
 
