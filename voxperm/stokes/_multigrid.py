@@ -340,13 +340,18 @@ def galerkin(indptr, indices, data, agg, start, order, nc):
 
 
 @nb.njit(parallel=True, cache=True)
-def restrict(r, start, order, out):
-    """``out = P^T r``: the sum of ``r`` over each aggregate."""
-    for I in nb.prange(start.shape[0] - 1):
-        s = 0.0
-        for t in range(start[I], start[I + 1]):
-            s += r[order[t]]
-        out[I] = s
+def restrict(r, agg, planes, out):
+    """``out = P^T r``: the sum of ``r`` over each aggregate.
+
+    The unknowns of block plane ``j`` (``planes[j]:planes[j + 1]``) form aggregates of
+    their own, so the planes are summed in parallel without two threads writing one
+    aggregate, each aggregate in the order of its unknowns (the same bits every run).
+    """
+    for i in nb.prange(out.shape[0]):
+        out[i] = 0.0
+    for j in nb.prange(planes.shape[0] - 1):
+        for i in range(planes[j], planes[j + 1]):
+            out[agg[i]] += r[i]
     return out
 
 

@@ -137,11 +137,10 @@ class LeanPreconditioner:
             self.lap = AggregationMG(lambda x, out: op.laplacian_compact(self._lcoef, x, out),
                                      (1.0 / self._lcoef[1]).astype(DTYPE), csr, block, bshape, self._work)
             del csr, block
-        # work vectors: LSC's velocity products, then r_u - G p; the pressure's two stages
+        # work vectors: LSC's velocity products, then r_u - G p
         self._t = [np.empty(n, DTYPE) for n in self.n_u]
         self._s = np.empty(max(self.n_u), DTYPE)
-        self._p = np.empty(self.n_p, DTYPE)
-        self._p2 = np.empty(self.n_p, DTYPE)
+        self._p = np.empty(self.n_p, DTYPE)   # L^-1 rp, then (once the gradient read it) the LSC product
         self._r32 = self._o32 = None     # a double residual's single copy (rtol < 1e-6 only)
         self.setup_seconds = time.perf_counter() - t0
 
@@ -158,7 +157,7 @@ class LeanPreconditioner:
         n = sum(m.nbytes for m in self.vel if m is not None)
         n += 0 if self.lap is None else self.lap.nbytes
         arrs = (self.dinv + self._t + self._work + list(self._lcoef)
-                + [self._s, self._p, self._p2, self._r32, self._o32])
+                + [self._s, self._p, self._r32, self._o32])
         return int(n + sum(a.nbytes for a in arrs if a is not None))
 
     def matvec(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -203,8 +202,8 @@ class LeanPreconditioner:
                 t *= self.dinv[d]
                 s = op.viscous(d, t, out=self._s[:self.n_u[d]])
                 np.multiply(s, self.dinv[d], out=t)
-        op.divergence(self._t, out=self._p2)
-        return self.lap(self._p2, out=out)
+        z = op.divergence(self._t, out=self._p)
+        return self.lap(z, out=out)
 
     def apply(self, r: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Apply the preconditioner to a residual (velocities then pressures).

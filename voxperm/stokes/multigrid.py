@@ -69,7 +69,7 @@ class _Level:
 
     def __init__(self, n, matvec, dinv, csr=None, work=None):
         self.n, self.matvec, self.dinv, self.csr = n, matvec, dinv, csr
-        self.agg = self.start = self.order = None
+        self.agg = self.planes = None
         if work is None:
             work = [np.empty(n, DTYPE) for _ in range(3)]
             self._owned = work
@@ -79,7 +79,7 @@ class _Level:
 
     @property
     def nbytes(self) -> int:
-        arrs = [self.agg, self.start, self.order] + self._owned + list(self.csr or ())
+        arrs = [self.agg, self.planes] + self._owned + list(self.csr or ())
         if self.csr is not None:
             arrs.append(self.dinv)
         return int(sum(a.nbytes for a in arrs if a is not None))
@@ -109,6 +109,15 @@ def work_vectors(n: int) -> list:
     list of 3 float32 ndarray
     """
     return [np.empty(n, DTYPE) for _ in range(3)]
+
+
+def _planes(block, bshape):
+    """Where each block plane's unknowns start (they are numbered plane by plane: the
+    finest level in C order, each coarser one in the order of its aggregates' first unknown)."""
+    plane = block // (bshape[1] * bshape[2])
+    if plane.size and np.any(plane[1:] < plane[:-1]):
+        raise AssertionError("unknowns are not numbered plane by plane")
+    return np.searchsorted(plane, np.arange(bshape[0] + 1)).astype(np.int64)
 
 
 def _coarser_blocks(block, bshape):
@@ -182,7 +191,8 @@ class AggregationMG:
                 break
             start, order = kern.members(agg, nc)
             cip, cix, cdv = kern.galerkin(ip, ix, dv, agg, start, order, nc)
-            lev.agg, lev.start, lev.order = agg, start, order
+            del start, order
+            lev.agg, lev.planes = agg, _planes(block, bshape)
             block, bshape = _coarser_blocks(cblock, bshape)
             ip, ix, dv = cip, cix, cdv
             self.levels.append(_csr_level(cip, cix, cdv))
@@ -227,7 +237,7 @@ class AggregationMG:
         lev.matvec(x, lev.ad)
         kern.residual(b, lev.ad, lev.r)
         nxt = self.levels[k + 1]
-        rc = kern.restrict(lev.r, lev.start, lev.order, np.empty(nxt.n, DTYPE))
+        rc = kern.restrict(lev.r, lev.agg, lev.planes, np.empty(nxt.n, DTYPE))
         ec = self._kcycle(k + 1, rc)
         kern.prolong_add(ec, lev.agg, x)
         self._smooth(lev, b, x, False)
