@@ -8,7 +8,8 @@ voxels, solid fraction 0.6, i.e. porosity about 0.40) and, when
 ``VOXPERM_CT_DIR`` holds them, the Berea sample (200^3) and FiberForm
 (100^3).  Printed per case: time (set-up + Krylov), iterations, peak memory,
 bytes per voxel above the interpreter's baseline (measured first, the same
-imports and compiled kernels on a 20^3 pack), and k of both solvers.
+imports and compiled kernels on a 20^3 pack), k of both solvers, and a reference pass
+over memory timed just before each solve (`ref ms`: the machine's speed drifts by 2x at times).
 
     .venv/bin/python benchmarks/solve_lean.py [--sizes 64,128] [--solvers lean,assembled] [--json out.json]
 """
@@ -44,6 +45,23 @@ print(json.dumps(dict(voxels=int(im.size), porosity=float(im.mean()), dofs=z.dof
 """
 
 
+def _machine_ms():
+    """A reference pass over memory (median of 5 sums of two 64 MB arrays, in ms): this shared
+    machine's speed drifts by 2x at times, and the column shows when it did."""
+    import time
+
+    import numpy as np
+
+    a, b = np.ones(8 << 20), np.ones(8 << 20)
+    out = np.empty_like(a)
+    ts = []
+    for _ in range(5):
+        t = time.perf_counter()
+        np.add(a, b, out=out)
+        ts.append(time.perf_counter() - t)
+    return 1e3 * sorted(ts)[2]
+
+
 def _run(args):
     p = subprocess.run(["/usr/bin/time", "-v", sys.executable, "-c", CHILD, *map(str, args)],
                        capture_output=True, text=True)
@@ -58,12 +76,13 @@ def _run(args):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="64,128,192", help="pack edges, comma-separated")
+    ap.add_argument("--no-ct", action="store_true", help="packs only")
     ap.add_argument("--solvers", default="assembled,lean")
     ap.add_argument("--json", help="also write the rows as JSON")
     args = ap.parse_args()
     solvers = args.solvers.split(",")
     cases = [(f"pack {n}^3", "pack", n, "") for n in map(int, args.sizes.split(","))]
-    ct = os.environ.get("VOXPERM_CT_DIR")
+    ct = None if args.no_ct else os.environ.get("VOXPERM_CT_DIR")
     if ct and (Path(ct) / "berea_200.npz").is_file():
         cases.append(("Berea 200^3", "berea", 0, str(Path(ct) / "berea_200.npz")))
     if ct and (Path(ct) / "fiberform_100.tif").is_file():
@@ -73,16 +92,17 @@ def main():
         sys.exit(f"baseline run failed: {err}")
     print(f"interpreter baseline (20^3 solve): {base['peak'] / 1e6:.0f} MB")
     print(f"{'image':>16} {'solver':>9} {'porosity':>8} {'unknowns':>10} {'setup s':>8} {'total s':>8} "
-          f"{'its':>4} {'peak GB':>8} {'B/voxel':>8} {'est GB':>7} {'k mD':>10} {'speed-up':>8}")
+          f"{'its':>4} {'peak GB':>8} {'B/voxel':>8} {'est GB':>7} {'k mD':>10} {'speed-up':>8} {'ref ms':>6}")
     rows = []
     for name, kind, n, path in cases:
         done = {}
         for s in solvers:
+            ref_ms = _machine_ms()
             r, err = _run([kind, n, s, path])
             if r is None:
                 print(f"{name:>16} {s:>9} failed: {err}", flush=True)
                 continue
-            r.update(image=name, solver=s, baseline=base["peak"],
+            r.update(image=name, solver=s, baseline=base["peak"], reference_ms=ref_ms,
                      bytes_per_voxel=(r["peak"] - base["peak"]) / r["voxels"])
             done[s] = r
             rows.append(r)
@@ -90,7 +110,8 @@ def main():
             up = f"{ref['seconds'] / r['seconds']:8.2f}" if ref and s != "assembled" else ""
             print(f"{name:>16} {s:>9} {r['porosity']:8.3f} {r['dofs']:10d} {r['setup_s']:8.1f} "
                   f"{r['seconds']:8.1f} {r['iterations']:4d} {r['peak'] / 1e9:8.2f} "
-                  f"{r['bytes_per_voxel']:8.0f} {r['estimate'] / 1e9:7.2f} {r['k_mD']:10.4g} {up:>8}", flush=True)
+                  f"{r['bytes_per_voxel']:8.0f} {r['estimate'] / 1e9:7.2f} {r['k_mD']:10.4g} {up:>8} "
+                  f"{ref_ms:6.1f}", flush=True)
         if "assembled" in done and "lean" in done:
             a, b = done["assembled"]["k_mD"], done["lean"]["k_mD"]
             print(f"{'':>16} k lean / assembled - 1 = {b / a - 1:+.1e}", flush=True)
