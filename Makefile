@@ -6,6 +6,7 @@ STAMP  := $(VENV)/.installed
 TSTAMP := $(VENV)/.installed-test
 DSTAMP := $(VENV)/.installed-docs
 LSTAMP := $(VENV)/.installed-lint
+MSTAMP := $(VENV)/.installed-mpi
 
 .PHONY: demo test test-all test-mpi test-calibrate test-paper bench bench-mpi docs lint mpi clean
 
@@ -69,7 +70,6 @@ lint: $(LSTAMP)
 
 ## mpi: MPI, PETSc and petsc4py for the PETSc backend (tools/install-mpi.sh: Debian's
 ## petsc-dev as root, or the PETSc of PETSC_DIR, e.g. a cluster module)
-MSTAMP := $(VENV)/.installed-mpi
 mpi: $(MSTAMP)
 $(MSTAMP): tools/install-mpi.sh | $(STAMP)
 	bash tools/install-mpi.sh $(BIN)/python

@@ -90,6 +90,13 @@ def test_plain_import_loads_no_plotting_or_cluster_stack(code):
     assert r.stdout.strip() == ""
 
 
+def test_import_works_without_docstrings():
+    """`python -OO` strips docstrings: nothing may be built from one at import."""
+    code = ("import voxperm, voxperm.cli, voxperm.dem.config, voxperm.stokes.lean, voxperm.study\n"
+            "assert voxperm.dem.config.__doc__ is None")
+    subprocess.run([sys.executable, "-OO", "-c", code], cwd=ROOT, check=True, capture_output=True)
+
+
 def test_no_function_over_80_lines_outside_numba_kernels():
     """Code lines of a function (its docstring left out); numba kernels are exempt, their
     loops are kept whole for speed."""
@@ -121,3 +128,47 @@ def test_a_solve_needs_no_unix_only_module():
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.split() == ["True", "float"]
+
+
+def test_mpi_targets_depend_on_the_mpi_install():
+    """`make test-mpi` and `make bench-mpi` must install the MPI stack first (a variable
+    used in a rule before it is defined expands to nothing there)."""
+    import shutil
+
+    if shutil.which("make") is None:
+        pytest.skip("no make on this machine")
+    out = subprocess.run(["make", "-pn", "test-mpi", "bench-mpi"], cwd=ROOT, capture_output=True,
+                         text=True).stdout
+    rules = {line.split(":")[0]: line for line in out.splitlines()
+             if line.startswith(("test-mpi:", "bench-mpi:"))}
+    assert ".installed-mpi" in rules["test-mpi"]
+    assert ".installed-mpi" in rules["bench-mpi"]
+
+
+def test_no_blanket_warning_filters():
+    """Warnings are silenced by category only (a blanket filter hid the resolution warning
+    the command line shows)."""
+    import ast
+
+    blanket = []
+    for p in sorted((ROOT / "voxperm").rglob("*.py")):
+        for n in ast.walk(ast.parse(p.read_text())):
+            if isinstance(n, ast.Call) and ast.unparse(n.func) in ("warnings.simplefilter",
+                                                                   "warnings.filterwarnings"):
+                ignore = bool(n.args) and isinstance(n.args[0], ast.Constant) and n.args[0].value == "ignore"
+                if ignore and not any(k.arg == "category" for k in n.keywords) and len(n.args) < 2:
+                    blanket.append(f"{p.relative_to(ROOT)}:{n.lineno}")
+    assert blanket == []
+
+
+def test_one_meaning_per_exit_code():
+    """2 bad input, 3 numerical failure, 4 not settled, 5 out of memory part-way."""
+    from voxperm import errors
+    from voxperm.stokes.petsc import RankMemoryError
+
+    codes = {errors.InputError: 2, errors.MissingDependencyError: 2, errors.NumericalError: 3,
+             errors.NotSettledError: 4, errors.OutOfMemoryError: 5, RankMemoryError: 5}
+    for cls, code in codes.items():
+        assert cls.exit_code == code, cls
+    assert issubclass(RankMemoryError, errors.OutOfMemoryError)
+    assert not issubclass(RankMemoryError, errors.NotSettledError)

@@ -15,9 +15,14 @@ PoreSpy: those load when a figure, a render, a cluster or a network is asked for
 Examples
 --------
 >>> import voxperm
->>> im = voxperm.read_image("data/sample_spheres.h5")            # doctest: +SKIP
->>> res = voxperm.permeability(im.pore, im.voxel_size, axes="z")  # doctest: +SKIP
->>> res.axes["z"].k_mD                                            # doctest: +SKIP
+>>> from voxperm.generators import sc_sphere_array
+>>> pore = sc_sphere_array(16, 0.2)            # a periodic cell of a simple-cubic array, True = pore
+>>> res = voxperm.permeability(pore, 1e-6, axis="z", bc="periodic")
+>>> z = res.axes["z"]
+>>> z.converged, z.relative_residual < 1e-6, round(z.k_m2 / 1e-6 ** 2 / 16 ** 2, 3)
+(True, True, 0.021)
+
+An image file: ``voxperm.read_image("scan.h5")`` gives ``.pore`` and ``.voxel_size``.
 """
 from ._version import __version__
 from .dem import Assembly, Material

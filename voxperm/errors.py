@@ -2,11 +2,14 @@
 
 Every error voxperm raises on purpose is a :class:`VoxpermError`; its message
 names the argument at fault and the fix.  The command line maps them to exit
-codes (2 bad input or set-up, 3 numerical failure, 4 not settled); any other
-exception is a bug and is shown with its traceback (exit 1).
+codes, one meaning each: 2 bad input or set-up, 3 numerical failure, 4 a DEM run
+that did not settle, 5 out of memory during a run (an MPI rank; a solve refused
+before it starts for its memory estimate is bad input, 2); any other exception is
+a bug and is shown with its traceback (exit 1).
 """
 
-__all__ = ["VoxpermError", "InputError", "MissingDependencyError", "NumericalError", "NotSettledError"]
+__all__ = ["VoxpermError", "InputError", "MissingDependencyError", "NumericalError", "NotSettledError",
+           "OutOfMemoryError"]
 
 
 class VoxpermError(Exception):
@@ -33,3 +36,9 @@ class NotSettledError(VoxpermError, RuntimeError):
     """A DEM run stopped at its time or step limit before reaching equilibrium."""
 
     exit_code = 4
+
+
+class OutOfMemoryError(VoxpermError, MemoryError):
+    """A run ran out of memory part-way (e.g. one MPI rank); the message names where and the fix."""
+
+    exit_code = 5

@@ -3,7 +3,7 @@
 The defaults are the paper's homogeneous case (section 4.1): monodisperse
 spheres of 9 µm diameter released from 200 µm in water.  The paper does not give
 its DEM parameters; ours are documented in ``examples/pack_paper_homogeneous.toml``
-and in :data:`DEFAULT_TOML`.  Every key is optional::
+and below.  Every key is optional::
 
     seed = 1
     n_particles = 5000
@@ -71,15 +71,11 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["PackConfig", "load_config", "parse_config", "DEFAULT_TOML", "ConfigError",
-           "with_later_defaults"]
+__all__ = ["PackConfig", "load_config", "parse_config", "ConfigError", "with_later_defaults"]
 
 
 class ConfigError(InputError):
     """A configuration file or override is invalid."""
-
-
-DEFAULT_TOML = __doc__[__doc__.index("    seed = 1"):].replace("\n    ", "\n").lstrip()
 
 
 @dataclass(frozen=True)

@@ -45,7 +45,7 @@ base is the interpreter with numpy, scipy, pyamg and numba's compiled kernels.
 The lean solver (:mod:`voxperm.stokes.lean`), measured the same way on the packs
 (porosity 0.40, 64^3-192^3), Berea 200^3 and FiberForm 100^3 along z: a least-squares
 fit gives 124 bytes per unknown and 18 per voxel above 220 MB; the model rounds both up,
-so it over-estimates the measured peaks by 3-7 % (``benchmarks/solve_lean.py``).  Per
+so it over-estimates the measured peaks by 4-12 % (``benchmarks/solve_lean.py``).  Per
 unknown: the FGMRES basis (11 float32 vectors at the restart of 5), the solution, right-hand
 side and product vectors, the multigrid hierarchies and diagonals; per voxel: the padded
 int32 number grids of the matrix-free operator and the image."""

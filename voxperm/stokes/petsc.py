@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, MissingDependencyError, VoxpermError
+from ..errors import InputError, MissingDependencyError, OutOfMemoryError, VoxpermError
 from ..io.images import ImageError, check_pore, parse_voxel_size, write_json
 from ..io.slabs import image_layout, read_slab, split_layers
 from ..porespace import AXES, axis_indices
@@ -114,10 +114,9 @@ def _set_defaults(PETSc, opts, amg):
             opts.setValue(k, v)
 
 
-class RankMemoryError(VoxpermError, MemoryError):
-    """An MPI rank ran out of memory (raised on one rank; with more, the job is aborted)."""
-
-    exit_code = 4
+class RankMemoryError(OutOfMemoryError):
+    """An MPI rank ran out of memory (raised on one rank; with more, the job is aborted
+    with the same exit code, 5)."""
 
 
 @contextmanager
@@ -134,7 +133,7 @@ def _memory_guard(mcomm, slab, what):
         if slab.size == 1:
             raise RankMemoryError(msg) from None
         print(f"voxperm: error: {msg}", file=sys.stderr, flush=True)
-        mcomm.Abort(4)
+        mcomm.Abort(RankMemoryError.exit_code)
 
 
 @contextmanager

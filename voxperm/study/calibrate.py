@@ -363,8 +363,6 @@ def _image_params(study: StudyConfig) -> dict:
 
 
 def _pack_and_image(study: StudyConfig, path: Path) -> dict:
-    import warnings
-
     from ..dem.packing import write_packing
     from ..dem.pluviation import pluviate
     from ..raster.sample import image_packing
@@ -379,9 +377,7 @@ def _pack_and_image(study: StudyConfig, path: Path) -> dict:
     write_packing(path, res.assembly, s.lo, s.hi, s.periodic, s.walls, study.pack.to_dict(),
                   res.stats, res.log, seed=study.pack.seed)
     ckpt.unlink(missing_ok=True)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        pim = image_packing(str(path), geometric=False, **_image_params(study))
+    pim = image_packing(str(path), geometric=False, **_image_params(study))
     phi = float(pim.summary()["porosity_image"])
     return dict(kind="pluviation", packing=str(path), porosity=phi, n_particles=study.pack.n_particles,
                 seed=study.pack.seed, steps=int(res.stats.steps))

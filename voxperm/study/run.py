@@ -57,13 +57,9 @@ def task_image(stages_file, stage, out, params: dict) -> str:
     out = Path(out)
     if out.exists() and out.with_suffix(".json").exists():
         return str(out)
-    import warnings
-
     from ..raster.sample import image_packing, write_raster
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        pim = image_packing(stages_file, stage=stage, **params)
+    pim = image_packing(stages_file, stage=stage, **params)
     write_raster(out, pim)
     s = pim.summary()
     write_json(out.with_suffix(".json"), {k: s[k] for k in ("shape", "voxel_size_m", "box_lo_m",
