@@ -172,3 +172,14 @@ def test_one_meaning_per_exit_code():
         assert cls.exit_code == code, cls
     assert issubclass(RankMemoryError, errors.OutOfMemoryError)
     assert not issubclass(RankMemoryError, errors.NotSettledError)
+
+
+def test_version_is_kept_in_one_place():
+    import importlib.metadata
+    import tomllib
+
+    import voxperm
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert "version" not in project and "version" in project["dynamic"]
+    assert importlib.metadata.version("voxperm") == voxperm.__version__

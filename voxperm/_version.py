@@ -1,1 +1,3 @@
+"""The version of voxperm, in one place (pyproject.toml reads it from here)."""
+
 __version__ = "0.1.0"
