@@ -176,9 +176,13 @@ def test_one_meaning_per_exit_code():
 
 def test_version_is_kept_in_one_place():
     import importlib.metadata
-    import tomllib
 
     import voxperm
+
+    try:
+        import tomllib
+    except ModuleNotFoundError:      # Python 3.10
+        import tomli as tomllib
 
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     assert "version" not in project and "version" in project["dynamic"]
