@@ -49,7 +49,9 @@ sweep after 76."""
 
 KCYCLE_TOL = 0.25
 """The K-cycle's second step is skipped when the first reduced the residual below this
-(0.5: 27 instead of 23 iterations on Berea 128^3, no faster)."""
+(0.5: 27 instead of 23 iterations on Berea 128^3, no faster).  The K-cycle runs on every
+coarse level: plain V-cycles below level 1 did not reach 1e-6 in 500 iterations there, and
+below level 2 took 25 iterations for no clear saving."""
 
 
 DTYPE = np.float32
