@@ -79,7 +79,8 @@ def test_plane_slit_and_duct_analytic():
 @pytest.mark.parametrize("name,bc", [("berea_64", "walls"), ("fiberform_64", "periodic")])
 def test_ct_subcubes_same_as_assembled(name, bc):
     im = np.load(ROOT / "data" / f"{name}.npz")["im"].astype(bool)
-    a, b = _both(im[:40, :40, :40], bc=bc, axis="z")
+    n = 40 if name.startswith("berea") else 30        # FiberForm: 2.6 unknowns per voxel
+    a, b = _both(im[:n, :n, :n], bc=bc, axis="z")
     assert a.axes["z"].k_m2 == pytest.approx(b.axes["z"].k_m2, rel=SAME)
 
 
