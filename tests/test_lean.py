@@ -174,7 +174,7 @@ def test_laplacian_forms_agree():
         assert np.allclose(op.laplacian(dinv, x), ref, rtol=1e-12, atol=1e-12 * abs(ref).max())
         coef = op.laplacian_coefficients(dinv, np.float64)
         assert np.allclose(op.laplacian_compact(coef, x), ref, rtol=1e-12, atol=1e-12 * abs(ref).max())
-        ip, ix, dv = op.laplacian_matrix(dinv)
+        ip, ix, dv = op.laplacian_matrix(coef)
         L = sp.csr_matrix((dv, ix, ip))
         assert np.allclose(L @ x, ref, rtol=1e-12, atol=1e-12 * abs(ref).max())
 

@@ -17,66 +17,55 @@ from ._matfree import HALF_CELL, _padded
 
 _CHUNK = 1 << 15
 
-
 # ---------------------------------------------------------------- fine level: velocity blocks
 
 @nb.njit(parallel=True, cache=True)
-def viscous_row_counts(fshape, stride, fidp, counts):
-    """Entries of each row of a velocity block: the diagonal and the neighbours that are unknowns."""
-    n0, n1, n2 = fshape[0], fshape[1], fshape[2]
-    for i0 in nb.prange(n0):
-        for i1 in range(n1):
-            for i2 in range(n2):
-                q = _padded(i0, i1, i2, n1, n2)
-                row = fidp[q]
-                if row < 0:
-                    continue
+def viscous_rows(runs, fshape, stride, fidp, codes, coef_axes, d, diag, counts, indptr, indices, data, fill):
+    """CSR rows of the viscous block ``A_d`` (the values of
+    :func:`~voxperm.stokes._matfree.viscous_apply`), over the runs of unknowns.
+
+    ``fill`` False: the entries of each row (the diagonal and the neighbours that are
+    unknowns) into ``counts``; True: the rows into ``indices`` and ``data`` from ``indptr``.
+    """
+    n1, n2 = fshape[1], fshape[2]
+    for r in nb.prange(runs.shape[0]):
+        i0, i1, s2, length, row0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3], runs[r, 4]
+        qb = _padded(i0, i1, s2, n1, n2)
+        for t in range(length):
+            q = qb + t
+            row = row0 + t
+            if not fill:
                 c = 1
                 for e in range(3):
                     for s in (-1, 1):
                         if fidp[q + s * stride[e]] >= 0:
                             c += 1
                 counts[row] = c
-    return counts
-
-
-@nb.njit(parallel=True, cache=True)
-def viscous_rows_fill(fshape, stride, fidp, codes, coef_axes, d, diag, indptr, indices, data):
-    """CSR rows of the viscous block ``A_d`` (the values of :func:`~voxperm.stokes._matfree.viscous_apply`)."""
-    n0, n1, n2 = fshape[0], fshape[1], fshape[2]
-    for i0 in nb.prange(n0):
-        for i1 in range(n1):
-            for i2 in range(n2):
-                q = _padded(i0, i1, i2, n1, n2)
-                row = fidp[q]
-                if row < 0:
-                    continue
-                w = 0.5 if codes[row] & HALF_CELL else 1.0
-                k = indptr[row]
-                indices[k] = row
-                data[k] = diag[row]
-                k += 1
-                for e in range(3):
-                    coef = coef_axes[e] if e == d else coef_axes[e] * w
-                    for s in (-1, 1):
-                        nb_ = fidp[q + s * stride[e]]
-                        if nb_ >= 0:
-                            indices[k] = nb_
-                            data[k] = -coef
-                            k += 1
+                continue
+            w = 0.5 if codes[row] & HALF_CELL else 1.0
+            k = indptr[row]
+            indices[k] = row
+            data[k] = diag[row]
+            k += 1
+            for e in range(3):
+                coef = coef_axes[e] if e == d else coef_axes[e] * w
+                for s in (-1, 1):
+                    nb_ = fidp[q + s * stride[e]]
+                    if nb_ >= 0:
+                        indices[k] = nb_
+                        data[k] = -coef
+                        k += 1
     return indptr
 
 
 @nb.njit(parallel=True, cache=True)
-def face_blocks(fshape, fidp, bshape, out):
-    """The 2x2x2 block (flat index in a grid of shape ``bshape``) of every unknown of a padded grid."""
-    n0, n1, n2 = fshape[0], fshape[1], fshape[2]
-    for i0 in nb.prange(n0):
-        for i1 in range(n1):
-            for i2 in range(n2):
-                row = fidp[_padded(i0, i1, i2, n1, n2)]
-                if row >= 0:
-                    out[row] = ((i0 // 2) * bshape[1] + i1 // 2) * bshape[2] + i2 // 2
+def run_blocks(runs, bshape, out):
+    """The 2x2x2 block (flat index in a grid of shape ``bshape``) of every unknown of a run list."""
+    for r in nb.prange(runs.shape[0]):
+        i0, i1, s2, length, row0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3], runs[r, 4]
+        base = ((i0 // 2) * bshape[1] + i1 // 2) * bshape[2]
+        for t in range(length):
+            out[row0 + t] = base + (s2 + t) // 2
     return out
 
 
@@ -97,70 +86,16 @@ def _face_of(fid0, fid1, fid2, fstrides, i0, i1, i2, d, up):
 
 
 @nb.njit(parallel=True, cache=True)
-def laplacian_apply(pruns, pidp, pstride, fid0, fid1, fid2, fstrides, g2, dinv0, dinv1, dinv2,
-                    x, out, mode, counts, indptr, indices, data):
-    """The pressure Laplacian ``L = G^T D^-1 G`` of the MAC scheme, matrix-free.
-
-    A face of component ``d`` that is an unknown has conductance
-    ``g_d**2 / A_d[f, f]``; ``L`` sums the conductances of a voxel's faces on
-    its diagonal and puts ``-conductance`` between the two voxels of a face
-    when both are pressure unknowns (inlet/outlet faces and faces to a
-    pinned voxel only add to the diagonal).
-
-    ``mode`` 0: ``out = L x``; 1: the diagonal into ``out``; 2: row counts
-    into ``counts``; 3: fill the CSR arrays (``indptr`` given).
-    """
-    for r in nb.prange(pruns.shape[0]):
-        i0, i1, s2, length, row0 = pruns[r, 0], pruns[r, 1], pruns[r, 2], pruns[r, 3], pruns[r, 4]
-        for t in range(length):
-                i2 = s2 + t
-                pq = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (i2 + 1)
-                row = row0 + t
-                diag = 0.0
-                off = 0.0
-                c = 1
-                k = indptr[row] + 1 if mode == 3 else 0
-                for d in range(3):
-                    if d == 0:
-                        dinv = dinv0
-                    elif d == 1:
-                        dinv = dinv1
-                    else:
-                        dinv = dinv2
-                    for up in (False, True):
-                        f = _face_of(fid0, fid1, fid2, fstrides, i0, i1, i2, d, up)
-                        if f < 0:
-                            continue
-                        cond = g2[d] * dinv[f]
-                        diag += cond
-                        nbr = pidp[pq + pstride[d]] if up else pidp[pq - pstride[d]]
-                        if nbr >= 0:
-                            if mode == 0:
-                                off += cond * x[nbr]
-                            elif mode == 2:
-                                c += 1
-                            elif mode == 3:
-                                indices[k] = nbr
-                                data[k] = -cond
-                                k += 1
-                if mode == 0:
-                    out[row] = diag * x[row] - off
-                elif mode == 1:
-                    out[row] = diag
-                elif mode == 2:
-                    counts[row] = c
-                else:
-                    indices[indptr[row]] = row
-                    data[indptr[row]] = diag
-    return out
-
-
-@nb.njit(parallel=True, cache=True)
 def laplacian_coefficients(pruns, pidp, pstride, fid0, fid1, fid2, fstrides, g2, dinv0, dinv1, dinv2,
                            cup, diag):
-    """The compact form of ``L`` (see :func:`laplacian_apply`): per pressure unknown the
-    conductance of its face above along each axis (``cup``, 0 where that face is no
-    unknown) and its diagonal."""
+    """The compact form of the pressure Laplacian ``L = G^T D^-1 G`` of the MAC scheme.
+
+    A face of component ``d`` that is an unknown has conductance ``g_d**2 / A_d[f, f]``;
+    ``L`` sums the conductances of a voxel's faces on its diagonal (``diag``) and puts
+    ``-conductance`` between the two voxels of a face when both are pressure unknowns
+    (inlet/outlet faces and faces to a pinned voxel only add to the diagonal).  Stored
+    per pressure unknown: the conductance of its face above along each axis (``cup``, 0
+    where that face is no unknown); the face below is the upper face of the voxel below."""
     for r in nb.prange(pruns.shape[0]):
         i0, i1, s2, length, row0 = pruns[r, 0], pruns[r, 1], pruns[r, 2], pruns[r, 3], pruns[r, 4]
         for t in range(length):
@@ -206,6 +141,42 @@ def laplacian_compact_apply(pruns, pidp, pstride, cup, diag, x, out):
                     off += cup[lo, d] * x[lo]
             out[row] = diag[row] * x[row] - off
     return out
+
+
+@nb.njit(parallel=True, cache=True)
+def laplacian_rows(pruns, pidp, pstride, cup, diag, counts, indptr, indices, data, fill):
+    """CSR rows of ``L`` from :func:`laplacian_coefficients`: the diagonal first, then per
+    axis the voxel below and the voxel above when they are pressure unknowns.
+
+    ``fill`` False: the entries of each row into ``counts``; True: the rows from ``indptr``.
+    """
+    for r in nb.prange(pruns.shape[0]):
+        i0, i1, s2, length, row0 = pruns[r, 0], pruns[r, 1], pruns[r, 2], pruns[r, 3], pruns[r, 4]
+        pq0 = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (s2 + 1)
+        for t in range(length):
+            pq = pq0 + t
+            row = row0 + t
+            k = indptr[row] if fill else 0
+            if fill:
+                indices[k] = row
+                data[k] = diag[row]
+            k += 1
+            for d in range(3):
+                lo = pidp[pq - pstride[d]]
+                if lo >= 0:
+                    if fill:
+                        indices[k] = lo
+                        data[k] = -cup[lo, d]
+                    k += 1
+                up = pidp[pq + pstride[d]]
+                if up >= 0:
+                    if fill:
+                        indices[k] = up
+                        data[k] = -cup[row, d]
+                    k += 1
+            if not fill:
+                counts[row] = k
+    return indptr
 
 
 # ---------------------------------------------------------------- aggregation and Galerkin product
@@ -421,7 +392,8 @@ def residual(b, ax, out):
 
 @nb.njit(parallel=True, cache=True)
 def dot(x, y):
-    """``x . y`` summed by fixed chunks: the same bits whatever the thread count."""
+    """``x . y`` summed by fixed chunks: the same bits whatever the thread count (the
+    chunked sum of :func:`voxperm.stokes._kernels.norm2`, with chunks of its own size)."""
     n = x.shape[0]
     nch = (n + _CHUNK - 1) // _CHUNK
     part = np.zeros(nch)

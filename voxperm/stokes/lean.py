@@ -131,8 +131,10 @@ class LeanPreconditioner:
             del diag
         self.lap, self._lcoef = None, ()
         if schur != "identity" and self.n_p:
-            self._lcoef = op.laplacian_coefficients(self.dinv)
-            csr = op.laplacian_matrix(self.dinv)
+            coef = op.laplacian_coefficients(self.dinv, np.float64)
+            csr = op.laplacian_matrix(coef)          # for level 1 only, then dropped
+            self._lcoef = tuple(a.astype(DTYPE) for a in coef)
+            del coef
             block, bshape = op.blocks(None)
             self.lap = AggregationMG(lambda x, out: op.laplacian_compact(self._lcoef, x, out),
                                      (1.0 / self._lcoef[1]).astype(DTYPE), csr, block, bshape, self._work)

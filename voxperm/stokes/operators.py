@@ -314,16 +314,8 @@ class MacOperator:
         """
         c, _ = self._coef()
         diag = self.diagonal(d) if diagonal is None else diagonal
-        counts = mgk.viscous_row_counts(self._fshape[d], self._fstride[d], self._fidp[d],
-                                        np.zeros(self.n_u[d], np.int64))
-        indptr = np.zeros(self.n_u[d] + 1, np.int64)
-        np.cumsum(counts, out=indptr[1:])
-        del counts
-        indices = np.empty(indptr[-1], np.int32)
-        data = np.empty(indptr[-1])
-        mgk.viscous_rows_fill(self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
-                              diag, indptr, indices, data)
-        return indptr, indices, data
+        args = (self._runs[d], self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d, diag)
+        return _csr(self.n_u[d], lambda counts, csr, fill: mgk.viscous_rows(*args, counts, *csr, fill))
 
     def blocks(self, d: int | None) -> tuple:
         """The 2x2x2 block of every unknown of component ``d`` (``None``: the pressures).
@@ -340,51 +332,24 @@ class MacOperator:
             Shape of the block grid.
         """
         if d is None:
-            shape, fidp, n = np.array(self.shape, np.int64), self._pidp, self.n_p
+            shape, runs, n = self.shape, self._pruns, self.n_p
         else:
-            shape, fidp, n = self._fshape[d], self._fidp[d], self.n_u[d]
+            shape, runs, n = self._fshape[d], self._runs[d], self.n_u[d]
         bshape = tuple(int(s + 1) // 2 for s in shape)
-        out = mgk.face_blocks(shape, fidp, np.array(bshape, np.int64), np.empty(n, np.int64))
-        return out, bshape
-
-    def _laplacian(self, dinv, mode, x=_NONE, out=_NONE, counts=None, csr=None):
-        _, g = self._coef()
-        counts = np.zeros(0, np.int64) if counts is None else counts
-        csr = (np.zeros(0, np.int64), np.zeros(0, np.int32), _NONE) if csr is None else csr
-        dinv = [_vec(a) for a in dinv]
-        return mgk.laplacian_apply(self._pruns, self._pidp, self._pstride,
-                                   self._fidp[0], self._fidp[1], self._fidp[2],
-                                   np.stack(self._fstride), g ** 2, dinv[0], dinv[1], dinv[2],
-                                   x, out, mode, counts, *csr)
-
-    def laplacian(self, dinv, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """``L x`` with ``L = G^T diag(dinv) G``, the SIMPLE pressure Laplacian when ``dinv`` is ``1 / diag(A)``.
-
-        Parameters
-        ----------
-        dinv : sequence of 3 ndarray
-            Per component, one value per velocity unknown (``1 / diagonal(d)``).
-        x : ndarray, shape (n_p,)
-        out : ndarray, optional
-
-        Returns
-        -------
-        ndarray, shape (n_p,)
-        """
-        x = _vec(x)
-        out = np.empty(self.n_p, x.dtype) if out is None else out
-        return self._laplacian(dinv, 0, x, out)
+        return mgk.run_blocks(runs, np.array(bshape, np.int64), np.empty(n, np.int64)), bshape
 
     def laplacian_coefficients(self, dinv, dtype=np.float32) -> tuple:
-        """The compact form of :meth:`laplacian`'s ``L`` for :meth:`laplacian_compact`.
+        """The pressure Laplacian ``L = G^T diag(dinv) G`` in compact form (the SIMPLE
+        Laplacian when ``dinv`` is ``1 / diagonal(d)``).
 
-        Per pressure unknown the conductance of its face above along each axis
-        and the diagonal: 16 bytes per pressure in float32, and a product that
-        reads neither the face grids nor ``dinv``.
+        Per pressure unknown the conductance of its face above along each axis and the
+        diagonal: 16 bytes per pressure in float32, and a product
+        (:meth:`laplacian_compact`) that reads neither the face grids nor ``dinv``.
 
         Parameters
         ----------
         dinv : sequence of 3 ndarray
+            Per component, one value per velocity unknown.
         dtype : numpy dtype
 
         Returns
@@ -402,7 +367,7 @@ class MacOperator:
         return cup, diag
 
     def laplacian_compact(self, coefficients, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """``L x`` from :meth:`laplacian_coefficients` (the same product as :meth:`laplacian`).
+        """``L x`` from :meth:`laplacian_coefficients`.
 
         Parameters
         ----------
@@ -420,38 +385,50 @@ class MacOperator:
         cup, diag = coefficients
         return mgk.laplacian_compact_apply(self._pruns, self._pidp, self._pstride, cup, diag, x, out)
 
-    def laplacian_diagonal(self, dinv) -> np.ndarray:
-        """The diagonal of :meth:`laplacian`'s ``L``.
+    def laplacian(self, dinv, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``L x`` with ``L = G^T diag(dinv) G`` (coefficients in float64, made for this call).
 
         Parameters
         ----------
         dinv : sequence of 3 ndarray
+        x : ndarray, shape (n_p,)
+        out : ndarray, optional
 
         Returns
         -------
         ndarray, shape (n_p,)
         """
-        return self._laplacian(dinv, 1, out=np.empty(self.n_p))
+        return self.laplacian_compact(self.laplacian_coefficients(dinv, np.float64), x, out)
 
-    def laplacian_matrix(self, dinv) -> tuple:
-        """The CSR arrays of :meth:`laplacian`'s ``L`` (diagonal first in each row).
+    def laplacian_matrix(self, coefficients) -> tuple:
+        """The CSR arrays of ``L`` from :meth:`laplacian_coefficients` (diagonal first in each row).
 
         Parameters
         ----------
-        dinv : sequence of 3 ndarray
+        coefficients : tuple
+            ``(cup, diag)``.
 
         Returns
         -------
         tuple of ndarray
+            int64 row pointers, int32 columns, float64 values.
         """
-        counts = np.zeros(self.n_p, np.int64)
-        self._laplacian(dinv, 2, counts=counts)
-        indptr = np.zeros(self.n_p + 1, np.int64)
-        np.cumsum(counts, out=indptr[1:])
-        del counts
-        csr = (indptr, np.empty(indptr[-1], np.int32), np.empty(indptr[-1]))
-        self._laplacian(dinv, 3, csr=csr)
-        return csr
+        cup, diag = coefficients
+        args = (self._pruns, self._pidp, self._pstride, cup, diag)
+        return _csr(self.n_p, lambda counts, csr, fill: mgk.laplacian_rows(*args, counts, *csr, fill))
+
+def _csr(n, rows):
+    """CSR arrays of ``n`` rows from a two-pass row kernel ``rows(counts, (indptr, indices,
+    data), fill)``: the entries per row first, then the rows themselves."""
+    counts = np.zeros(n, np.int64)
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.int32), _NONE)
+    rows(counts, empty, False)
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(counts, out=indptr[1:])
+    del counts
+    csr = (indptr, np.empty(indptr[-1], np.int32), np.empty(indptr[-1]))
+    rows(np.zeros(0, np.int64), csr, True)
+    return csr
 
 
 def _padded(a, periodic, fill=-1):
