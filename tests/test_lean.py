@@ -220,3 +220,13 @@ def test_a_stalled_lean_solve_falls_back_to_the_assembled_solver(monkeypatch):
     ref = permeability(im, 1e-6, axis="z", rtol=1e-8)
     assert z.k_m2 == pytest.approx(ref.axes["z"].k_m2, rel=1e-12)
     assert ref.axes["z"].solver == "assembled" and not ref.axes["z"].message
+
+
+def test_lean_solver_with_the_petsc_backend_is_refused(capsys):
+    from conftest import SAMPLE
+
+    from voxperm.cli import main
+
+    assert main(["solve", str(SAMPLE), "--solver", "lean", "--backend", "petsc", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "--solver lean runs on the serial backend only" in err and err.count("\n") == 1
