@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from voxperm.stokes import permeability, refine_study
+import voxperm
 
 here = Path(__file__).resolve().parent
 ap = argparse.ArgumentParser()
@@ -23,7 +23,7 @@ ct = os.environ.get("VOXPERM_CT_DIR")
 src = Path(ct) / "berea_200.npz" if ct else here.parent / "data" / "berea_64.npz"
 im = np.load(src)["im"]
 sub = im[:args.size, :args.size, :args.size]
-res = permeability(sub, 5.345e-6, axis="all")
+res = voxperm.permeability(sub, 5.345e-6, axis="all")
 print(f"porosity {res.porosity:.3f}")
 for a, r in res.axes.items():
     print(f"k_{a} = {r.k_mD:8.1f} mD  ({r.iterations} iterations, residual {r.relative_residual:.1e}, "
@@ -31,7 +31,7 @@ for a, r in res.axes.items():
 kh = 0.5 * (res.axes["x"].k_mD + res.axes["y"].k_mD)
 print(f"k_v / k_h = {res.axes['z'].k_mD / kh:.3f}")
 small = sub[:64, :64, :64]  # the study solves this and its 2x up-sampled copy (8x the voxels)
-results, est = refine_study(small, 5.345e-6, axis="z", levels=2)
+results, est = voxperm.refine_study(small, 5.345e-6, axis="z", levels=2)
 e = est["z"]
 if not results[0].axes["z"].percolates:
     print(f"the {small.shape[0]}³ corner does not percolate along z: no resolution study")

@@ -8,8 +8,9 @@ The pipeline, one package per stage (the layers import downwards only)::
     pipeline, study                             end-to-end runs
     cli                                         the ``voxperm`` command
 
-The names below are the public API; everything else is reachable from its
-sub-package.  Importing voxperm loads neither matplotlib, pyvista, Dask nor
+The names below are the public API, used as ``import voxperm`` then
+``voxperm.permeability(...)``; everything else is imported from its sub-package
+(``from voxperm.stokes.memory import estimate_memory``).  Importing voxperm loads neither matplotlib, pyvista, Dask nor
 PoreSpy: those load when a figure, a render, a cluster or a network is asked for.
 
 Examples
@@ -36,13 +37,13 @@ from .io.packing import PackingError
 from .pipeline import PackingStudy, solve_packing
 from .pnm import PNMResult, pnm_permeability
 from .raster import Grains, GrainsError, Raster, rasterize, read_grains
-from .stokes import AxisResult, ConvergenceError, PermeabilityResult, Refinement, permeability
+from .stokes import AxisResult, ConvergenceError, PermeabilityResult, Refinement, permeability, refine_study, solve_axes
 from .study import StageSummary, StudyConfig, StudySummary, load_study, run_study
 from .units import MILLIDARCY_M2
 
 __all__ = ["__version__", "MILLIDARCY_M2",
            "read_image", "write_image", "VoxelImage",
-           "permeability", "PermeabilityResult", "AxisResult", "Refinement",
+           "permeability", "PermeabilityResult", "AxisResult", "Refinement", "refine_study", "solve_axes",
            "PackConfig", "load_config", "pack", "pluviate", "PluviationResult", "PackStats", "Assembly", "Material",
            "Packing", "read_packing", "write_packing",
            "CompactionConfig", "compact", "StageRecord",

@@ -11,7 +11,7 @@ import numpy as np
 from ..errors import InputError
 from .fit import piecewise_linear_fit
 
-__all__ = ["stage_anisotropy", "relative_decrease", "anisotropy_fit"]
+__all__ = ["stage_anisotropy", "principal_permeability", "relative_decrease", "anisotropy_fit"]
 
 
 def stage_anisotropy(k_mD: dict) -> dict:
@@ -48,6 +48,60 @@ def stage_anisotropy(k_mD: dict) -> dict:
     kv = float(k_mD["z"])
     ai = kv / kh if kh > 0 else float("nan")
     return dict(kh_mD=kh, kv_mD=kv, ai=ai, inv_ai=1.0 / ai if ai > 0 else float("nan"))
+
+
+def principal_permeability(tensor) -> dict:
+    """Principal permeabilities and directions of a full permeability tensor.
+
+    A periodic solve along x, y and z gives the tensor column by column (the mean
+    flux each forcing direction drives).  Onsager reciprocity makes the exact
+    tensor symmetric; the discrete one is symmetric to the solver tolerance, so
+    the principal values are those of the symmetric part and the skew part is
+    reported as a check.
+
+    Parameters
+    ----------
+    tensor : (3, 3) array_like
+        k (any one unit), rows = flux, columns = forcing.
+
+    Returns
+    -------
+    dict
+        ``values`` (largest first), ``directions`` (3x3, column ``i`` is the unit
+        vector of ``values[i]``, its largest component positive), ``asymmetry``
+        (``|K - K^T| / |K|`` in the Frobenius norm) and ``dip_deg``, the angle of
+        each principal direction from the horizontal x-y plane.
+
+    Raises
+    ------
+    InputError
+        When the tensor is not 3x3 or not finite.
+
+    Examples
+    --------
+    >>> out = principal_permeability([[100.0, 0, 0], [0, 50.0, 0], [0, 0, 20.0]])
+    >>> out["values"]
+    [100.0, 50.0, 20.0]
+    >>> out["dip_deg"]
+    [0.0, 0.0, 90.0]
+    """
+    k = np.asarray(tensor, dtype=float)
+    if k.shape != (3, 3) or not np.all(np.isfinite(k)):
+        raise InputError(f"a permeability tensor must be a finite 3x3 array, not shape {k.shape}: "
+                         "solve x, y and z with periodic boundaries")
+    sym = 0.5 * (k + k.T)
+    norm = float(np.linalg.norm(k))
+    w, v = np.linalg.eigh(sym)
+    order = np.argsort(w)[::-1]
+    w, v = w[order], v[:, order]
+    for i in range(3):
+        j = int(np.argmax(np.abs(v[:, i])))
+        if v[j, i] < 0:
+            v[:, i] = -v[:, i]
+    dip = np.degrees(np.arcsin(np.clip(np.abs(v[2, :]), 0.0, 1.0)))
+    return dict(values=[float(x) for x in w], directions=v.tolist(),
+                asymmetry=float(np.linalg.norm(k - k.T) / norm) if norm > 0 else 0.0,
+                dip_deg=[round(float(x), 6) + 0.0 for x in dip])
 
 
 def relative_decrease(stress, k) -> list:

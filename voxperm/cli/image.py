@@ -105,6 +105,13 @@ def _print_table(res, im, out):
         print("permeability tensor (mD), rows = flux, columns = forcing:", file=out)
         for row in res.tensor_m2:
             print("  " + "  ".join(f"{v / MILLIDARCY_M2:12.5g}" for v in row), file=out)
+        if an is not None and "principal_mD" in an:
+            dirs = an["principal_directions"]
+            for i, (k, dip) in enumerate(zip(an["principal_mD"], an["principal_dip_deg"])):
+                vec = ", ".join(f"{dirs[j][i]:+.3f}" for j in range(3))
+                print(f"  principal k{i + 1} = {k:.5g} mD along ({vec}), {dip:.1f} deg from the x-y plane",
+                      file=out)
+            print(f"  asymmetry |K - K^T| / |K| = {an['tensor_asymmetry']:.1e}", file=out)
     print(f"peak memory {res.peak_memory_mb:.0f} MB", file=out)
 
 

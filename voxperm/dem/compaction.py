@@ -33,6 +33,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from ..errors import InputError
+from ..progress import progress_bar
 from ..io.packing import read_stage_header, write_stage
 from .bonds import bond_contacts, count_bonds
 from .fabric import fabric_summary, love_weber_stress
@@ -707,8 +708,7 @@ def compact(packing, cfg: CompactionConfig, out, resume=False, progress=True, on
     say = None
     bar = None
     if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=len(cfg.stresses_mpa), unit="stage", desc="compaction")
+        bar = progress_bar(total=len(cfg.stresses_mpa), unit="stage", desc="compaction")
         say = bar.set_postfix_str
     done = _finished_stages(out, cfg) if resume else []
     if not resume and os.path.exists(out):

@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..errors import InputError, NotSettledError
+from ..progress import progress_bar
 from ..geometry import quat_to_matrix
 from .config import PackConfig
 from .measure import measure_bed, terminal_velocity
@@ -590,7 +591,7 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
     cfg : PackConfig
         The configuration (:func:`~voxperm.dem.config.load_config`).
     progress : bool
-        Show a tqdm bar.
+        Show progress (a bar on a terminal, a line every 30 s elsewhere: :func:`voxperm.progress.progress_bar`).
     checkpoint : str or Path, optional
         Checkpoint file (HDF5), written every ``cfg.checkpoint_interval`` wall
         seconds at a check boundary, and with the last state when the run stops
@@ -637,9 +638,9 @@ def pluviate(cfg: PackConfig, progress: bool = True, checkpoint=None, resume: bo
     motion = None
     bar = None
     if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=float(cfg.max_time), unit="s(sim)", desc="pluviation",
-                   bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated [{elapsed}{postfix}]")
+        bar = progress_bar(total=float(cfg.max_time), unit="s simulated (at most)", desc="pluviation",
+                           fmt="{:.3g}",
+                           bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated at most [{elapsed}{postfix}]")
         bar.update(sim.t)
     t_start = time.perf_counter()
     last_ck = t_start
@@ -721,7 +722,7 @@ def pluviate_to_file(cfg: PackConfig, out, *, progress: bool = True, resume: boo
     out : str or Path
         The bed's file (``.h5``).
     progress : bool
-        Show a tqdm bar.
+        Show progress (:func:`voxperm.progress.progress_bar`).
     resume : bool
         Go on from an existing checkpoint.
     rerun_hint : str

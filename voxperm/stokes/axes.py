@@ -109,6 +109,17 @@ def solve_axes(pore, voxel_size, axes=("x", "y", "z"), *, refine: int = 0, check
     ------
     InputError
         ``return_fields`` with ``refine``, or ``resume`` without a checkpoint.
+
+    Examples
+    --------
+    A simple-cubic array is isotropic, so its periodic tensor is diagonal with equal entries:
+
+    >>> import numpy as np
+    >>> from voxperm.generators import sc_sphere_array
+    >>> res, _ = solve_axes(sc_sphere_array(12, 0.2), 1e-6, ["x", "y", "z"], bc="periodic")
+    >>> k = res.tensor
+    >>> bool(np.allclose(np.diag(k), k[2, 2], rtol=1e-4)), bool(np.abs(k - np.diag(np.diag(k))).max() < 1e-4 * k[2, 2])
+    (True, True)
     """
     axes = list(axes)
     refine = int(refine or 0)

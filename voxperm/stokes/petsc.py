@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, MissingDependencyError, OutOfMemoryError, VoxpermError
+from ..progress import progress_bar
 from ..io.images import ImageError, check_pore, parse_voxel_size, write_json
 from ..io.slabs import image_layout, read_slab, split_layers
 from ..porespace import AXES, axis_indices
@@ -402,21 +403,20 @@ def _ksp_solve(PETSc, comm, mcomm, slab, num, rows, rtol, maxiter, options, prog
 
 
 def _progress_bar(ksp, show, label, rtol):
-    """A tqdm bar of -log10(residual / initial residual) towards -log10(rtol)."""
+    """A progress bar of -log10(residual / initial residual) towards -log10(rtol)."""
     if not show:
         return None
-    from tqdm import tqdm
-
     goal = max(1.0, -np.log10(rtol))
-    bar = tqdm(total=round(goal, 1), desc=f"PETSc {label}", unit="dec", leave=False,
-               bar_format="{desc}: {bar} {n:.1f}/{total:.1f} decades, {postfix}")
+    bar = progress_bar(total=round(goal, 1), desc=f"PETSc {label}", unit="decades", leave=False, fmt="{:.1f}",
+                       bar_format="{desc}: {bar} {n:.1f}/{total:.1f} decades [{elapsed}, {postfix}]")
     state = {"r0": None}
 
     def monitor(_ksp, its, rnorm):
         if state["r0"] is None:
             state["r0"] = max(rnorm, 1e-300)
-        bar.n = round(min(goal, max(0.0, -np.log10(max(rnorm, 1e-300) / state["r0"]))), 1)
-        bar.set_postfix_str(f"it {its}", refresh=True)
+        dec = round(min(goal, max(0.0, -np.log10(max(rnorm, 1e-300) / state["r0"]))), 1)
+        bar.set_postfix_str(f"it {its}", refresh=False)
+        bar.update(dec - bar.n)
 
     ksp.setMonitor(monitor)
     return bar

@@ -198,6 +198,15 @@ def refine_study(pore, voxel_size, axis="z", levels: int = 2, **kwargs):
     ------
     InputError
         For fewer than two levels.
+
+    Examples
+    --------
+    A 12³ cell of a simple-cubic array and its 2× up-sampled copy (24³):
+
+    >>> from voxperm.generators import sc_sphere_array
+    >>> results, est = refine_study(sc_sphere_array(12, 0.2), 1e-6, axis="z", levels=2)
+    >>> [r.shape for r in results], 0 < est["z"].error_estimate < 1
+    ([(12, 12, 12), (24, 24, 24)], True)
     """
     pore = check_pore(pore)
     vs = np.asarray(parse_voxel_size(voxel_size))

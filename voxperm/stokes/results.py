@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.anisotropy import stage_anisotropy
+from ..analysis.anisotropy import principal_permeability, stage_anisotropy
 from ..units import MILLIDARCY_M2
 
 
@@ -246,21 +246,73 @@ class PermeabilityResult:
     @property
     def anisotropy(self) -> dict | None:
         """k_h (the mean of k_x and k_y), k_v (k_z) in mD and the anisotropy index
-        AI = k_v / k_h, or None unless x, y and z were solved.
+        AI = k_v / k_h, or None unless x, y and z were solved; with the full tensor
+        of a periodic solve also its principal permeabilities and directions.
 
         Returns
         -------
         dict or None
-            ``kh_mD``, ``kv_mD``, ``ai`` and ``inv_ai`` (:func:`voxperm.analysis.stage_anisotropy`).
+            ``kh_mD``, ``kv_mD``, ``ai`` and ``inv_ai`` (:func:`voxperm.analysis.stage_anisotropy`);
+            with :attr:`tensor` also ``principal_mD`` (largest first), ``principal_directions``
+            (3x3, columns), ``principal_dip_deg`` (each direction's angle from the x-y plane) and
+            ``tensor_asymmetry`` (:func:`voxperm.analysis.principal_permeability`).
 
         Examples
         --------
         >>> round(_example().anisotropy["ai"], 3)
         0.8
+        >>> an = _example(periodic=True).anisotropy
+        >>> [round(k, 1) for k in an["principal_mD"]], an["principal_dip_deg"]
+        ([110.0, 90.0, 80.0], [0.0, 0.0, 90.0])
         """
         if not {"x", "y", "z"} <= set(self.axes):
             return None
-        return stage_anisotropy(self.k_mD)
+        out = stage_anisotropy(self.k_mD)
+        if self.tensor is not None:
+            pr = principal_permeability(self.tensor / MILLIDARCY_M2)
+            out.update(principal_mD=pr["values"], principal_directions=pr["directions"],
+                       principal_dip_deg=pr["dip_deg"], tensor_asymmetry=pr["asymmetry"])
+        return out
+
+    def to_dataframe(self):
+        """One row per axis: k (mD and m²), percolation, connected porosity, the solve's
+        iterations, residual and time, and the resolution study where one ran.
+
+        Needs pandas (``pip install pandas``; it comes with ``voxperm[all]``).
+
+        Returns
+        -------
+        pandas.DataFrame
+            Indexed by axis name.
+
+        Raises
+        ------
+        ImportError
+            With the install command, when pandas is missing.
+
+        Examples
+        --------
+        >>> _example().to_dataframe()[["k_mD", "percolates"]]   # doctest: +NORMALIZE_WHITESPACE
+              k_mD  percolates
+        axis
+        x     90.0        True
+        y    110.0        True
+        z     80.0        True
+        """
+        try:
+            import pandas as pd
+        except ImportError as exc:  # pragma: no cover - pandas is in the test extras
+            raise ImportError("to_dataframe needs pandas: pip install pandas") from exc
+        cols = ("k_mD", "k_m2", "percolates", "connected_porosity", "iterations", "relative_residual",
+                "converged", "seconds", "dofs")
+        rows = []
+        for a, r in self.axes.items():
+            row = {"axis": a, **{c: getattr(r, c) for c in cols}}
+            if r.refinement is not None:
+                row["k_extrapolated_mD"] = r.refinement.k_extrapolated_mD
+                row["error_estimate"] = r.refinement.error_estimate
+            rows.append(row)
+        return pd.DataFrame(rows).set_index("axis")
 
     def summary(self) -> str:
         """One line: k of each axis in mD and, with x, y and z, k_v/k_h.
@@ -312,12 +364,15 @@ class PermeabilityResult:
         return d
 
 
-def _example() -> PermeabilityResult:
-    """A small hand-made result for the docstring examples."""
+def _example(periodic=False) -> PermeabilityResult:
+    """A small hand-made result for the docstring examples (with ``periodic``, a diagonal tensor)."""
     mk = lambda a, k: AxisResult(axis=a, k_m2=k * MILLIDARCY_M2, k_mD=k, percolates=True,  # noqa: E731
                                  connected_porosity=0.4)
-    return PermeabilityResult(shape=(8, 8, 8), voxel_size_m=(1e-6,) * 3, porosity=0.4, bc="walls",
-                              axes={a: mk(a, k) for a, k in zip("xyz", (90.0, 110.0, 80.0))})
+    ks = (90.0, 110.0, 80.0)
+    tensor = (np.diag(ks) * MILLIDARCY_M2).tolist() if periodic else None
+    return PermeabilityResult(shape=(8, 8, 8), voxel_size_m=(1e-6,) * 3, porosity=0.4,
+                              bc="periodic" if periodic else "walls", tensor_m2=tensor,
+                              axes={a: mk(a, k) for a, k in zip("xyz", ks)})
 
 
 FINGERPRINT_KEYS = ("bc", "fluid", "p_in", "p_out", "viscosity", "density", "rtol", "schur", "wall",

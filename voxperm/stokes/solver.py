@@ -1,13 +1,13 @@
 """Krylov solution of an assembled MAC Stokes system, with honest convergence reporting."""
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import InputError, NumericalError
+from ..progress import progress_bar
 from .krylov import Workspace, gmres
 from .precond import StokesPreconditioner, precision_for
 
@@ -117,9 +117,11 @@ class _Monitor:
     def __call__(self, rnorm):
         r = float(rnorm)
         self.hist.append(r)
-        if self.bar is not None:
-            self.bar.update(1)
-            self.bar.set_postfix_str(f"res {r:.1e}", refresh=False)
+        if self.bar is not None and self.hist[0] > 0 and np.isfinite(r):
+            # the bar counts decades of residual reduction towards -log10(rtol)
+            dec = round(min(self.bar.total or np.inf, max(0.0, -np.log10(max(r, 1e-300) / self.hist[0]))), 1)
+            self.bar.set_postfix_str(f"it {len(self.hist)}, residual {r / self.hist[0]:.1e}", refresh=False)
+            self.bar.update(dec - self.bar.n)
         n = len(self.hist)
         if not np.isfinite(r) or r > 1e6 * self.hist[0]:
             self.reason = "diverged"
@@ -185,7 +187,7 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
     preconditioner : StokesPreconditioner, optional
         Reuse a preconditioner built for the same matrix.
     progress : bool
-        Show a tqdm bar of iterations.
+        Show progress: decades of residual reduction towards -log10(rtol) (:func:`voxperm.progress.progress_bar`).
     workspace : Workspace, optional
         GMRES basis from :func:`krylov_workspace` (its restart replaces
         ``restart``), e.g. one already used by a solve of the same size, whose
@@ -230,9 +232,9 @@ def solve_system(system, rtol: float = 1e-6, maxiter: int = 2000, restart: int |
 
     bar = None
     if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(desc=f"stokes {label}".strip(), unit="it", leave=False, file=sys.stderr)
+        bar = progress_bar(total=round(-np.log10(rtol), 1), desc=f"stokes {label}".strip(), unit="decades",
+                           leave=False, fmt="{:.1f}",
+                           bar_format="{desc}: {bar} {n:.1f}/{total:.1f} decades [{elapsed}, {postfix}]")
     mon = _Monitor(stall_window, bar)
     x = np.zeros_like(b)
     t1 = time.perf_counter()

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, MissingDependencyError
+from ..progress import progress_bar
 from ..io.images import write_json
 
 __all__ = ["run_study", "task_image", "task_solve", "run_tasks", "material_centres"]
@@ -437,8 +438,7 @@ def _task_step(out, cfg, stages_path, n_stages, scheduler, workers, progress, lo
     log(f"tasks: {len(jobs)} ({len(jobs) - len(todo)} already done)")
     bar = None
     if progress and todo:
-        from tqdm import tqdm
-        bar = tqdm(total=len(todo), unit="task", desc="images and solves")
+        bar = progress_bar(total=len(todo), unit="task", desc="images and solves")
     try:
         _, failures = run_tasks(todo, scheduler=scheduler, workers=workers,
                                 progress=(lambda k: bar.update(1)) if bar else None)

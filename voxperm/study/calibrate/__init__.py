@@ -55,6 +55,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import InputError
+from ...progress import progress_bar
 from ...io.images import write_json
 from ...io.tomlfile import write_toml
 from ..config import load_study
@@ -80,7 +81,7 @@ def calibrate(config, out_dir, *, resume: bool = False, progress: bool = True,
     resume : bool
         Reuse the finished DEM runs in ``out_dir/runs``.
     progress : bool
-        A tqdm bar over the DEM runs.
+        Progress over the DEM runs (:func:`voxperm.progress.progress_bar`).
     log : callable, optional
         Called with one line of text per finished search.
 
@@ -113,8 +114,7 @@ def calibrate(config, out_dir, *, resume: bool = False, progress: bool = True,
                              f"{cal.porosity:.4f}; a loaded bed is not looser than the deposited one")
     bar = None
     if progress:
-        from tqdm import tqdm
-        bar = tqdm(desc="calibrate", unit="run")
+        bar = progress_bar(desc="calibrate", unit="run")
     runs = RunCache(out / "runs", bar)
     result = Calibration(porosity_target=cal.porosity)
     try:
