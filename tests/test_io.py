@@ -76,6 +76,31 @@ def test_grey_threshold(tmp_path):
     assert np.array_equal(below, grey < 90) and np.array_equal(above, ~below)
 
 
+def test_otsu_threshold_matches_scikit_image(tmp_path):
+    # reference: scikit-image's threshold_otsu, whose classes are value <= t and value > t;
+    # ours are value < T and value >= T, so on integer images T = t + 1 exactly, and on float
+    # images the two agree within one of the 256 histogram bins
+    from skimage.filters import threshold_otsu
+
+    rng = np.random.default_rng(3)
+    grey = np.clip(np.r_[rng.normal(60, 15, 30000), rng.normal(170, 25, 20000)], 0, 255).astype(np.uint8)
+    grey = grey.reshape(50, 40, 25)
+    from voxperm.io import otsu_threshold
+
+    assert otsu_threshold(grey) == threshold_otsu(grey) + 1
+    f = grey.astype(float) / 255 + rng.normal(0, 1e-3, grey.shape)
+    assert abs(otsu_threshold(f) - threshold_otsu(f)) <= (f.max() - f.min()) / 256
+    np.save(tmp_path / "g.npy", grey)
+    im = read_image(tmp_path / "g.npy", voxel_size=1e-6, threshold="otsu")
+    t = im.attrs["threshold"]
+    assert np.array_equal(im.pore, grey < t)
+    assert im.attrs["reading_rule"] == f"pore = grey < {t:g}, Otsu's threshold"
+    with pytest.raises(ImageError, match="neither a number nor 'otsu'"):
+        read_image(tmp_path / "g.npy", voxel_size=1e-6, threshold="mean")
+    with pytest.raises(ImageError, match="single grey value"):
+        otsu_threshold(np.full((3, 3, 3), 7, np.uint8))
+
+
 def test_pore_value(tmp_path, im):
     np.save(tmp_path / "l.npy", np.where(im, 255, 0).astype(np.uint8))
     with pytest.raises(ImageError, match="pore value 1 not in the image.*`pore_value`"):

@@ -13,7 +13,8 @@ def add_read_options(p):
     g.add_argument("--voxel-size", help="voxel edge in metres, one value or x,y,z "
                    "(overrides the file's; required when the file has none)")
     g.add_argument("--pore-value", type=float, help="label of pore voxels in a binary image (default 1)")
-    g.add_argument("--threshold", type=float, help="grey threshold for grey CT images")
+    g.add_argument("--threshold", help="grey threshold T of a grey CT image, or 'otsu' to choose it "
+                   "from the histogram (Otsu's method; the value used is printed)")
     g.add_argument("--pore", choices=("below", "above"), default="below",
                    help="with --threshold: pore is value < T (below) or value >= T (above)")
     g.add_argument("--shape", help="NX,NY,NZ of a .raw file")

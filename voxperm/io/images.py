@@ -36,8 +36,8 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["ImageError", "VoxelImage", "read_image", "write_image", "to_pore", "check_pore",
-           "parse_voxel_size"]
+__all__ = ["ImageError", "VoxelImage", "read_image", "write_image", "to_pore", "check_pore", "otsu_threshold",
+           "resolve_threshold", "parse_voxel_size"]
 
 
 class ImageError(InputError):
@@ -179,6 +179,92 @@ def _fmt_values(vals, n=6):
     return s + (f", ... ({len(vals)} distinct)" if len(vals) > n else "")
 
 
+def otsu_threshold(arr, bins: int = 256) -> float:
+    """Otsu's grey threshold: the split of the histogram that maximises the variance between
+    the two classes (Otsu 1979, IEEE Trans. Syst. Man Cybern. 9, 62-66).
+
+    The classes are ``value < T`` and ``value >= T``, as :func:`to_pore` splits them.
+    Integer images of at most ``bins`` distinct levels are split between levels
+    (T is a grey level); others on a ``bins``-bin histogram between their extremes.
+
+    Parameters
+    ----------
+    arr : ndarray
+        Grey values.
+    bins : int
+        Histogram bins for float images or integer images of a wider range.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ImageError
+        For an image of fewer than two grey values.
+
+    Examples
+    --------
+    >>> grey = np.repeat(np.array([40, 50, 200, 210], np.uint8), [30, 30, 40, 10])
+    >>> otsu_threshold(grey)                     # pore = grey < 51: the 40s and the 50s
+    51.0
+    """
+    a = np.asarray(arr)
+    lo, hi = (a.min(), a.max()) if a.size else (0, 0)
+    if not hi > lo:
+        raise ImageError("the image has a single grey value: there is nothing to threshold")
+    if a.dtype.kind in "biu" and int(hi) - int(lo) < bins:
+        counts = np.bincount((a.ravel().astype(np.int64) - int(lo)))
+        edges = np.arange(int(lo), int(hi) + 1, dtype=float)     # T candidates: each level
+        centres = edges
+    else:
+        counts, e = np.histogram(a, bins=bins, range=(float(lo), float(hi)))
+        edges = e[:-1]
+        centres = 0.5 * (e[:-1] + e[1:])
+    w = counts.astype(float)
+    c0 = np.cumsum(w)[:-1]                      # weight below candidate T = edges[1:]
+    m0 = np.cumsum(w * centres)[:-1]
+    total, mtot = w.sum(), (w * centres).sum()
+    c1 = total - c0
+    ok = (c0 > 0) & (c1 > 0)
+    between = np.where(ok, c0 * c1 * (m0 / np.where(ok, c0, 1) - (mtot - m0) / np.where(ok, c1, 1)) ** 2, -1.0)
+    return float(edges[1:][int(np.argmax(between))])
+
+
+def resolve_threshold(arr, threshold):
+    """The grey threshold ``threshold`` names for ``arr``: a number, or ``"otsu"``
+    (:func:`otsu_threshold`).
+
+    Parameters
+    ----------
+    arr : ndarray
+    threshold : float, str or None
+
+    Returns
+    -------
+    (float or None, str)
+        The value and how it was chosen (``""`` for a given number).
+
+    Raises
+    ------
+    ImageError
+        For a string other than ``otsu`` or a threshold that is not a finite number.
+    """
+    if threshold is None:
+        return None, ""
+    if isinstance(threshold, str):
+        if threshold.strip().lower() == "otsu":
+            return otsu_threshold(arr), "Otsu"
+        try:
+            threshold = float(threshold)
+        except ValueError:
+            raise ImageError(f"threshold {threshold!r} is neither a number nor 'otsu'") from None
+    t = float(threshold)
+    if not np.isfinite(t):
+        raise ImageError(f"threshold {threshold!r} is not a finite number")
+    return t, ""
+
+
 def reading_rule(dtype, *, pore_value=None, threshold=None, pore="below") -> str:
     """How :func:`to_pore` reads an image of ``dtype`` with these options, in words.
 
@@ -216,8 +302,9 @@ def to_pore(arr, *, pore_value=None, threshold=None, pore="below") -> np.ndarray
         3D array as read from a file.
     pore_value : number, optional
         Label of the pore voxels in a binary image (default 1).
-    threshold : float, optional
-        Grey threshold; required for images with more than two values.
+    threshold : float or "otsu", optional
+        Grey threshold; required for images with more than two values.  ``"otsu"``
+        chooses it by :func:`otsu_threshold`.
     pore : {'below', 'above'}
         Pore is ``value < threshold`` ('below') or ``value >= threshold`` ('above').
 
@@ -239,9 +326,7 @@ def to_pore(arr, *, pore_value=None, threshold=None, pore="below") -> np.ndarray
     if threshold is not None:
         if pore not in ("below", "above"):
             raise ImageError(f"unknown `pore` {pore!r}: use 'below' or 'above'")
-        t = float(threshold)
-        if not np.isfinite(t):
-            raise ImageError(f"threshold {threshold!r} is not a finite number")
+        t, _ = resolve_threshold(arr, threshold)
         return arr < t if pore == "below" else arr >= t
     if arr.dtype == bool:
         return arr if pore_value in (None, 1, True) else ~arr
@@ -446,7 +531,8 @@ def read_image(path, *, dataset=None, voxel_size=None, pore_value=None, threshol
         Overrides (or supplies) the voxel size in metres.  Required when the
         file carries none.
     pore_value, threshold, pore
-        See :func:`to_pore`.
+        See :func:`to_pore` (``threshold="otsu"`` chooses it from the histogram; the value
+        used is kept in ``attrs["threshold"]``).
     shape, dtype, order
         For ``.raw`` files: ``NX,NY,NZ``, the dtype, and ``"F"`` (x fastest) or
         ``"C"`` (z fastest).
@@ -490,10 +576,13 @@ def read_image(path, *, dataset=None, voxel_size=None, pore_value=None, threshol
     vs = parse_voxel_size(voxel_size if voxel_size is not None else file_vs,
                           what="voxel size" if voxel_size is not None else
                           f"voxel size in {path.name}")
-    im = to_pore(arr, pore_value=pore_value, threshold=threshold, pore=pore)
+    t, how = resolve_threshold(arr, threshold) if threshold is not None else (None, "")
+    im = to_pore(arr, pore_value=pore_value, threshold=t, pore=pore)
     org = (0.0, 0.0, 0.0) if origin is None else tuple(float(o) for o in np.broadcast_to(origin, 3))
-    attrs = dict(attrs, reading_rule=reading_rule(arr.dtype, pore_value=pore_value, threshold=threshold,
-                                                  pore=pore))
+    rule = reading_rule(arr.dtype, pore_value=pore_value, threshold=t, pore=pore)
+    attrs = dict(attrs, reading_rule=rule + (f", {how}'s threshold" if how else ""))
+    if t is not None:
+        attrs["threshold"] = t
     return VoxelImage(pore=np.ascontiguousarray(im), voxel_size=vs, origin=org,
                       source=str(path), attrs=attrs)
 
