@@ -6,6 +6,8 @@ The samples are read from the folder the environment variable ``VOXPERM_CT_DIR``
   of berea_200.npz (key 'im', True = pore, 5.345 um voxels).
 - data/fiberform_64.npz: carbon-fibre preform, the central 64^3 ([18:82]^3) of
   fiberform_100.tif (8-bit grey, 1.3 um voxels), pore = grey < 90.
+- data/fiberform_64_grey.tif: the same 64^3 voxels as grey values (uint8, zlib-compressed
+  multi-page TIFF, pages along x), for the CT walkthrough (examples/ct_walkthrough.py).
 
 Each file holds 'im' (bool, axes x, y, z, True = pore), 'voxel_size' (m) and 'note'
 (where it comes from).  Run: VOXPERM_CT_DIR=/path/to/ct python data/make_ct_subcubes.py
@@ -34,6 +36,11 @@ def main():
                         voxel_size=np.array(1.3e-6),
                         note="central 64^3 of fiberform_100.tif (carbon-fibre "
                                "preform), pore = grey < 90")
+    import tifffile
+
+    grey = tifffile.imread(CT / "fiberform_100.tif")[18:82, 18:82, 18:82]
+    tifffile.imwrite(HERE / "fiberform_64_grey.tif", grey, compression="zlib",
+                     description="central 64^3 of fiberform_100.tif, 8-bit grey, 1.3 um voxels")
 
 
 if __name__ == "__main__":

@@ -16,10 +16,10 @@ import re
 
 from .._version import __version__
 from ..errors import VoxpermError
-from . import dem, image, pnm, raster, study
+from . import dem, image, pnm, raster, study, view
 from ._common import say_error
 
-GROUPS = (image, dem, raster, pnm, study)
+GROUPS = (image, view, dem, raster, pnm, study)
 """Command groups, in the order ``voxperm --help`` lists them."""
 
 

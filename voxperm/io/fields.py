@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import InputError
 from .images import atomic_write
 
-__all__ = ["write_fields", "write_image_vti", "write_network_vtp"]
+__all__ = ["write_fields", "read_velocity", "write_image_vti", "write_network_vtp"]
 
 
 def _b64(arr: np.ndarray) -> str:
@@ -100,6 +100,50 @@ def write_fields(path, pore, voxel_size, fields: dict, origin=(0.0, 0.0, 0.0)) -
     else:
         raise InputError(f"unknown fields format {ext!r}: use .h5 or .vti")
     return written
+
+
+def read_velocity(path, axis, shape=None) -> np.ndarray:
+    """The cell-centred velocity ``(nx, ny, nz, 3)`` of the flow along ``axis`` from a
+    fields file written by :func:`write_fields` (``.h5``).
+
+    Parameters
+    ----------
+    path : str or Path
+    axis : {'x', 'y', 'z'}
+        The flow whose velocity is read (group ``flow_<axis>``).
+    shape : tuple, optional
+        The image's shape, checked against the file's.
+
+    Returns
+    -------
+    ndarray
+
+    Raises
+    ------
+    InputError
+        For a file that is not a fields file, has no flow along ``axis`` or another shape.
+    """
+    import h5py
+
+    path = Path(path)
+    if path.suffix.lower() not in (".h5", ".hdf5"):
+        raise InputError(f"{path} is not a .h5 fields file: write one with solve --fields OUT.h5")
+    if not path.exists():
+        raise InputError(f"no such file: {path}")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise InputError(f"cannot read {path} as HDF5 ({exc}): the file is corrupt") from None
+    with f:
+        groups = sorted(k[5:] for k in f.keys() if k.startswith("flow_"))
+        if f"flow_{axis}" not in f:
+            raise InputError(f"{path} holds no flow along {axis} (it has {', '.join(groups) or 'none'}): "
+                             f"solve --axis {axis} --fields {path.name}")
+        v = f[f"flow_{axis}/velocity"][()]
+    if shape is not None and tuple(v.shape[:3]) != tuple(shape):
+        raise InputError(f"the fields in {path} are {v.shape[:3]}, the image {tuple(shape)}: use the "
+                         "fields of this image's solve")
+    return v
 
 
 def write_image_vti(path, pore, voxel_size, origin=(0.0, 0.0, 0.0), arrays=None) -> Path:

@@ -37,7 +37,7 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["ImageError", "VoxelImage", "read_image", "write_image", "to_pore", "check_pore", "otsu_threshold",
-           "resolve_threshold", "parse_voxel_size"]
+           "threshold_range", "resolve_threshold", "parse_voxel_size", "read_array"]
 
 
 class ImageError(InputError):
@@ -229,6 +229,63 @@ def otsu_threshold(arr, bins: int = 256) -> float:
     ok = (c0 > 0) & (c1 > 0)
     between = np.where(ok, c0 * c1 * (m0 / np.where(ok, c0, 1) - (mtot - m0) / np.where(ok, c1, 1)) ** 2, -1.0)
     return float(edges[1:][int(np.argmax(between))])
+
+
+def threshold_range(arr, factor: float = 2.0, smooth: int = 9) -> tuple:
+    """The grey values a threshold can take in the valley of a two-phase histogram.
+
+    The histogram (smoothed over ``smooth`` levels) has a mode on each side of
+    :func:`otsu_threshold`; between them, the valley is where the count stays within
+    ``factor`` of its minimum.  A threshold anywhere in it is as defensible as any
+    other, so the spread of k over it is an error term of the segmentation.
+
+    Parameters
+    ----------
+    arr : ndarray
+        Grey values (integer images: one bin per level; others: 256 bins).
+    factor : float
+        How far above the valley's minimum count the range reaches.
+    smooth : int
+        Width of the moving average, in bins.
+
+    Returns
+    -------
+    (float, float, float)
+        Low end, the valley's minimum, high end (thresholds as :func:`to_pore` uses them).
+
+    Raises
+    ------
+    ImageError
+        For an image of fewer than two grey values.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> grey = np.clip(np.r_[rng.normal(50, 15, 60000), rng.normal(180, 30, 40000)], 0, 255).astype(np.uint8)
+    >>> lo, mid, hi = threshold_range(grey)
+    >>> lo, mid, hi                 # otsu_threshold(grey) gives 116 here, above the valley
+    (93.0, 98.0, 110.0)
+    """
+    a = np.asarray(arr)
+    t = otsu_threshold(a)
+    if a.dtype.kind in "biu" and int(a.max()) - int(a.min()) < 1024:
+        lo0 = int(a.min())
+        counts = np.bincount(a.ravel().astype(np.int64) - lo0).astype(float)
+        levels = np.arange(lo0, lo0 + counts.size, dtype=float)
+    else:
+        counts, e = np.histogram(a, bins=256, range=(float(a.min()), float(a.max())))
+        counts = counts.astype(float)
+        levels = e[:-1]
+    k = max(1, int(smooth))
+    sm = np.convolve(counts, np.ones(k) / k, mode="same")
+    j = int(np.searchsorted(levels, t))
+    j = min(max(j, 1), levels.size - 1)
+    m0 = int(np.argmax(sm[:j]))                   # the mode below and the mode above
+    m1 = j + int(np.argmax(sm[j:]))
+    seg = sm[m0:m1 + 1]
+    v = m0 + int(np.argmin(seg))
+    inside = np.nonzero(seg <= factor * sm[v])[0] + m0
+    return float(levels[inside.min()]), float(levels[v]), float(levels[inside.max()])
 
 
 def resolve_threshold(arr, threshold):
@@ -552,6 +609,51 @@ def read_image(path, *, dataset=None, voxel_size=None, pore_value=None, threshol
     >>> im.shape, round(im.porosity, 3)
     ((64, 64, 64), 0.399)
     """
+    arr, file_vs, origin, attrs = _read_stored(path, dataset, shape, dtype, order)
+    vs = parse_voxel_size(voxel_size if voxel_size is not None else file_vs,
+                          what="voxel size" if voxel_size is not None else
+                          f"voxel size in {Path(path).name}")
+    t, how = resolve_threshold(arr, threshold) if threshold is not None else (None, "")
+    im = to_pore(arr, pore_value=pore_value, threshold=t, pore=pore)
+    org = (0.0, 0.0, 0.0) if origin is None else tuple(float(o) for o in np.broadcast_to(origin, 3))
+    rule = reading_rule(arr.dtype, pore_value=pore_value, threshold=t, pore=pore)
+    attrs = dict(attrs, reading_rule=rule + (f", {how}'s threshold" if how else ""))
+    if t is not None:
+        attrs["threshold"] = t
+    return VoxelImage(pore=np.ascontiguousarray(im), voxel_size=vs, origin=org,
+                      source=str(path), attrs=attrs)
+
+
+def read_array(path, *, dataset=None, shape=None, dtype=None, order="F") -> np.ndarray:
+    """The array an image file stores, as stored (grey values or labels; axes x, y, z).
+
+    For a look at the grey values before choosing a threshold (:func:`otsu_threshold`,
+    :func:`voxperm.plot.histogram_figure`).
+
+    Parameters
+    ----------
+    path : str or Path
+    dataset, shape, dtype, order
+        As for :func:`read_image`.
+
+    Returns
+    -------
+    ndarray
+
+    Raises
+    ------
+    ImageError
+        As :func:`read_image`.
+
+    Examples
+    --------
+    >>> read_array("data/sample_spheres.h5").dtype        # from the repository root
+    dtype('uint8')
+    """
+    return _read_stored(path, dataset, shape, dtype, order)[0]
+
+
+def _read_stored(path, dataset, shape, dtype, order):
     path = Path(path)
     if not path.exists():
         raise ImageError(f"no such file: {path}")
@@ -573,18 +675,7 @@ def read_image(path, *, dataset=None, voxel_size=None, pore_value=None, threshol
     else:
         raise ImageError(f"unknown image format {ext or '(no extension)'!r} for {path}: use "
                          ".h5/.hdf5, .npy/.npz, .tif/.tiff (or a folder of them) or .raw")
-    vs = parse_voxel_size(voxel_size if voxel_size is not None else file_vs,
-                          what="voxel size" if voxel_size is not None else
-                          f"voxel size in {path.name}")
-    t, how = resolve_threshold(arr, threshold) if threshold is not None else (None, "")
-    im = to_pore(arr, pore_value=pore_value, threshold=t, pore=pore)
-    org = (0.0, 0.0, 0.0) if origin is None else tuple(float(o) for o in np.broadcast_to(origin, 3))
-    rule = reading_rule(arr.dtype, pore_value=pore_value, threshold=t, pore=pore)
-    attrs = dict(attrs, reading_rule=rule + (f", {how}'s threshold" if how else ""))
-    if t is not None:
-        attrs["threshold"] = t
-    return VoxelImage(pore=np.ascontiguousarray(im), voxel_size=vs, origin=org,
-                      source=str(path), attrs=attrs)
+    return arr, file_vs, origin, attrs
 
 
 def atomic_path(path):
