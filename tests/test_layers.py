@@ -80,7 +80,7 @@ def test_cycle_finder_finds_a_cycle():
     assert _cycles(g, set("abcd")) == [["a", "b", "c"]]
 
 
-@pytest.mark.parametrize("code", ["import voxperm", "import voxperm.cli",
+@pytest.mark.parametrize("code", ["import voxperm", "import voxperm.cli", "import voxperm.plot",
                                   "import voxperm; voxperm.permeability; voxperm.run_study"])
 def test_plain_import_loads_no_plotting_or_cluster_stack(code):
     probe = (code + "\nimport sys\nheavy = [m for m in ('matplotlib', 'pyvista', 'dask', "

@@ -1,4 +1,4 @@
-"""Pictures of an image, its flowing pore space and a solved velocity: slices (matplotlib)
+"""Pictures of an image, its connected pore space and a solved velocity: slices (matplotlib)
 and a 3D render (pyvista, off-screen to PNG).
 
 Plain functions over arrays, in PoreSpy's conventions (axes 0, 1, 2 = x, y, z; True =
@@ -37,8 +37,9 @@ def _mpl():
 
 
 def flow_classes(pore, axis="z", bc="walls") -> np.ndarray:
-    """Each voxel as solid (0), isolated or dead-end pore that carries no flow through the
-    sample (1), or pore connected from inlet to outlet (2).
+    """Each voxel as solid (0), pore not connected from inlet to outlet (1: isolated
+    clusters and clusters that touch one face only; the solver gives them no unknowns),
+    or pore connected from inlet to outlet (2; dead ends on it included).
 
     Parameters
     ----------
@@ -52,6 +53,11 @@ def flow_classes(pore, axis="z", bc="walls") -> np.ndarray:
     Returns
     -------
     uint8 ndarray
+
+    Raises
+    ------
+    InputError
+        For an unknown ``bc`` or an image that is not a 3D array.
 
     Examples
     --------
@@ -105,7 +111,7 @@ def _plane(a, d, i):
 
 
 def slice_figure(pore, *, axis="z", bc="walls", speed=None, index=None, voxel_size=None, title=None):
-    """Three orthogonal slices through the image, its flowing pore space and, given, the
+    """Three orthogonal slices through the image, its connected pore space and, given, the
     velocity magnitude (PoreSpy's ``show_planes``, one row per quantity).
 
     Parameters
@@ -113,7 +119,7 @@ def slice_figure(pore, *, axis="z", bc="walls", speed=None, index=None, voxel_si
     pore : (nx, ny, nz) bool ndarray
         True = pore.
     axis : {'x', 'y', 'z'}
-        Flow axis for the flowing pore space.
+        Flow axis for the connected pore space.
     bc : {'walls', 'periodic'}
     speed : (nx, ny, nz) ndarray, optional
         Velocity magnitude (:func:`speed_of`); adds a row, on a log scale.
@@ -178,7 +184,7 @@ def slice_figure(pore, *, axis="z", bc="walls", speed=None, index=None, voxel_si
             cb.ax.set_yticklabels(["solid", "pore"])
         elif kind == "flow":
             cb = fig.colorbar(im, ax=axs[r, :].tolist(), ticks=[1 / 3, 1, 5 / 3], shrink=0.8)
-            cb.ax.set_yticklabels(["solid", "no flow", f"flowing ({axis})"])
+            cb.ax.set_yticklabels(["solid", "not connected", f"connected ({axis})"])
         else:
             fig.colorbar(im, ax=axs[r, :].tolist(), shrink=0.8, label="|u| (m/s)")
     head = title or ""
@@ -186,7 +192,7 @@ def slice_figure(pore, *, axis="z", bc="walls", speed=None, index=None, voxel_si
         head += ("; " if head else "") + f"voxel {float(np.max(voxel_size)) * 1e6:.4g} µm"
     phi = float(pore.mean())
     flow_share = float((classes == _FLOWING).sum()) / max(int(pore.sum()), 1)
-    head += ("; " if head else "") + f"porosity {phi:.3f}, {flow_share:.1%} of the pore flows along {axis} ({bc})"
+    head += ("; " if head else "") + f"porosity {phi:.3f}, {flow_share:.1%} of the pore connected along {axis} ({bc})"
     fig.suptitle(head)
     return fig
 
@@ -264,7 +270,7 @@ def save_figure(fig, path, dpi=110):
 def render_3d(pore, path, *, axis="z", bc="walls", speed=None, voxel_size=1.0, window=(900, 800),
               fast_share=0.2):
     """A 3D picture off-screen to a PNG (pyvista): the solid's surface in grey, the pore
-    that carries no flow in orange and, given ``speed``, the fastest pore voxels coloured
+    not connected from inlet to outlet in orange and, given ``speed``, the fastest pore voxels coloured
     by their speed (the preferential flow paths).
 
     Parameters

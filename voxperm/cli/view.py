@@ -1,4 +1,4 @@
-"""``voxperm view``: slices of an image, its flowing pore space and a solved velocity, the
+"""``voxperm view``: slices of an image, its connected pore space and a solved velocity, the
 grey histogram with its threshold, and a 3D render."""
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ def register(sub) -> None:
     sub : argparse._SubParsersAction
         The subcommands of the ``voxperm`` parser.
     """
-    v = sub.add_parser("view", help="pictures: slices of the image, its flowing pore space and the velocity; "
+    v = sub.add_parser("view", help="pictures: slices of the image, its connected pore space and the velocity; "
                                     "grey histogram; 3D render")
     v.add_argument("image", help=".h5/.hdf5, .npy/.npz, .tif/.tiff (or folder of slices), .raw")
     add_read_options(v)
