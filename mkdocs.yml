@@ -7,7 +7,8 @@ strict: true
 nav:
   - Home: index.md
   - Guides:
-      - solve and info: guide/solve.md
+      - from a CT scan to a tensor: guide/ct.md
+      - solve, info and view: guide/solve.md
       - pack: guide/pack.md
       - compact: guide/compact.md
       - rasterize and solve-packing: guide/rasterize.md
@@ -22,10 +23,12 @@ nav:
   - Performance notes: performance.md
   - The paper's study: paper.md
   - Notebooks:
+      - A CT scan, step by step: notebooks/ct_walkthrough.ipynb
       - FD against PNM on sphere packs: notebooks/fd_vs_pnm_spheres.ipynb
       - FD against PNM on CT rock: notebooks/fd_vs_pnm_ct.ipynb
   - Python API: api.md
   - Contributing: contributing.md
+  - Development notes: development.md
 plugins:
   - search
   - mkdocs-jupyter:

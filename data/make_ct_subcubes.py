@@ -7,7 +7,7 @@ The samples are read from the folder the environment variable ``VOXPERM_CT_DIR``
 - data/fiberform_64.npz: carbon-fibre preform, the central 64^3 ([18:82]^3) of
   fiberform_100.tif (8-bit grey, 1.3 um voxels), pore = grey < 90.
 - data/fiberform_64_grey.tif: the same 64^3 voxels as grey values (uint8, zlib-compressed
-  multi-page TIFF, pages along x), for the CT walkthrough (examples/ct_walkthrough.py).
+  multi-page TIFF, one page per z), for the CT walkthrough (examples/ct_walkthrough.py).
 
 Each file holds 'im' (bool, axes x, y, z, True = pore), 'voxel_size' (m) and 'note'
 (where it comes from).  Run: VOXPERM_CT_DIR=/path/to/ct python data/make_ct_subcubes.py

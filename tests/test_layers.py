@@ -220,6 +220,20 @@ def test_repository_stands_on_its_own():
     assert not bad, "\n".join(bad)
 
 
+def test_user_docs_speak_to_the_reader():
+    """The README and docs/ are written for users: no tracker's issues, no notes that live
+    outside the repository."""
+    import re
+
+    pat = re.compile(r"\b[Ii]ssues?\b|[Ii]ssue's|calibration notes|notes outside", re.I)
+    bad = []
+    for p in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]:
+        for i, line in enumerate(p.read_text().splitlines(), 1):
+            if pat.search(line):
+                bad.append(f"{p.relative_to(ROOT)}:{i}: {line.strip()[:100]}")
+    assert not bad, "\n".join(bad)
+
+
 def test_no_private_name_is_imported_across_modules():
     """A name with a leading underscore stays in its module: what another module needs is
     public, with a docstring (importing a private kernel *module* is the numba layout)."""

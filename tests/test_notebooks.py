@@ -69,3 +69,30 @@ def test_notebook_runs(tmp_path, monkeypatch, name, figures):
         # random sphere packs: FD within a factor 2 of Kozeny–Carman (its constant 180 fits
         # packs to about 30 %), the reference k positive
         assert got["k_ref"] > 0 and 0.5 < min(kc) <= max(kc) < 2
+
+
+def test_ct_walkthrough_notebook_runs(tmp_path, monkeypatch):
+    """The CT walkthrough notebook runs top to bottom on FiberForm's grey values (32³), draws
+    its histogram and slices, chooses a threshold inside the histogram's valley, and its
+    periodic tensor is symmetric (Onsager; 1e-4 covers the solver's rtol 1e-6).  A
+    threshold higher in the valley makes more pore, so k_z grows with it."""
+    import matplotlib.image as mpimg
+    import numpy as np
+
+    monkeypatch.setenv("VOXPERM_NB_SIZE", "small")
+    monkeypatch.setenv("VOXPERM_NB_OUT", str(tmp_path))
+    nb = nbformat.read(EXAMPLES / "ct_walkthrough.ipynb", as_version=4)
+    nb.cells.append(nbformat.v4.new_code_cell(
+        'import json; print("RESULTS" + json.dumps(dict(t=t, lo=lo, hi=hi, tensor=per.tensor.tolist(), '
+        'ends=[ends[lo], ends[hi]], kz=kz), default=float))'))
+    client = nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
+                                     resources={"metadata": {"path": str(EXAMPLES)}})
+    client.execute()
+    for f in ("ct_histogram.png", "ct_slices.png"):
+        img = mpimg.imread(tmp_path / f)
+        assert img.shape[0] > 200 and img[..., :3].std() > 0.02, f"{f} is blank"
+    got = _results(nb)
+    assert got["lo"] <= got["t"] <= got["hi"]
+    k = np.array(got["tensor"])
+    assert np.abs(k - k.T).max() <= 1e-4 * np.abs(k).max()
+    assert got["ends"][0] < got["kz"] < got["ends"][1]
