@@ -319,6 +319,20 @@ def test_solve_all_axes_prints_the_anisotropy(small, tmp_path, capsys):
     k = {a: d["k_mD"] for a, d in json.loads(out.read_text())["axes"].items()}
     ai = k["z"] / (0.5 * (k["x"] + k["y"]))
     assert f"anisotropy k_v/k_h = {ai:.4g}" in text
+    assert f"summary: k_x = {k['x']:.4g} mD" in text and f"k_v/k_h = {ai:.3f}" in text
+
+
+def test_periodic_solve_prints_the_principal_axes(small, capsys):
+    """With the tensor, ``solve`` prints its principal permeabilities, largest first, each
+    with a unit direction, and the asymmetry check."""
+    assert main(["solve", str(small), "--axis", "all", "--bc", "periodic", "--quiet"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if "principal k" in ln]
+    assert len(lines) == 3
+    ks = [float(ln.split("=")[1].split()[0]) for ln in lines]
+    assert ks == sorted(ks, reverse=True)
+    for ln in lines:
+        v = np.array([float(t) for t in ln.split("(")[1].split(")")[0].split(",")])
+        assert abs(np.linalg.norm(v) - 1) < 2e-3              # printed to 3 decimals
 
 
 def test_every_written_json_field_is_documented(tmp_path):

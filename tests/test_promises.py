@@ -20,7 +20,7 @@ MD = 9.869233e-16
 def test_demo_value_is_what_the_readme_says(capsys):
     """`make demo` prints k ~ 83 mD along z.  References: the paper's 9 um sphere
     packing (84.33 / 81.45 mD at porosity 0.408) and Kozeny-Carman at the sample's
-    porosity 0.399 (81 mD); a random dense pack should be within 10 % of both."""
+    porosity 0.399 (79.9 mD); a random dense pack should be within 10 % of both."""
     assert main(["solve", str(SAMPLE), "--axis", "z", "--quiet"]) == 0
     line = next(l for l in capsys.readouterr().out.splitlines() if l.startswith("z "))
     k = float(line.split()[3])

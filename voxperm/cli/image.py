@@ -97,6 +97,8 @@ def _print_table(res, im, out):
     for name, r in res.axes.items():
         if r.message:
             print(r.message, file=out)
+    if len(res.axes) > 1:
+        print(f"summary: {res.summary()}", file=out)
     an = res.anisotropy
     if an is not None:
         print(f"anisotropy k_v/k_h = {an['ai']:.4g} (k_h = mean of k_x and k_y = {an['kh_mD']:.5g} mD, "

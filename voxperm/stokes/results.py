@@ -229,6 +229,11 @@ class PermeabilityResult:
         Returns
         -------
         dict of str to float
+
+        Examples
+        --------
+        >>> {a: f"{k:.3e}" for a, k in _example().k_m2.items()}
+        {'x': '8.882e-14', 'y': '1.086e-13', 'z': '7.895e-14'}
         """
         return {a: float(r.k_m2) for a, r in self.axes.items()}
 
@@ -240,6 +245,13 @@ class PermeabilityResult:
         Returns
         -------
         ndarray or None
+
+        Examples
+        --------
+        >>> _example().tensor is None                      # walls: no tensor
+        True
+        >>> (_example(periodic=True).tensor / MILLIDARCY_M2).round(1).tolist()[0]
+        [90.0, 0.0, 0.0]
         """
         return None if self.tensor_m2 is None else np.asarray(self.tensor_m2, dtype=float)
 
