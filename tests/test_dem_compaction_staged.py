@@ -170,6 +170,7 @@ def test_resume_after_interruption_matches(spheres_bed, tmp_path):
     assert np.array_equal(pa.state["vel"], pb.state["vel"])
 
 
+@pytest.mark.paper          # about 3 minutes: run by make test-paper (and .ci/run), not the default suite
 def test_mixed_bed_grains_tilt_flatter_under_load(tmp_path):
     # Oedometric loading of plates, rods and spheres (periodic x, y): the mean
     # inclination of the non-spherical grains at 16 MPa is below that at 0 MPa
