@@ -7,10 +7,12 @@ release, in a fresh process per variant (a threading layer is chosen once per pr
 - ``omp``: numba's OpenMP layer (what numba picks here by default), threads spin at barriers;
 - ``omp passive``: the same with ``OMP_WAIT_POLICY=PASSIVE`` (waiting threads sleep);
 - ``tbb``: Intel TBB's work-stealing scheduler;
-- ``workqueue``: numba's own simple layer.
+- ``workqueue``: numba's own simple layer;
+- ``omp, 1 thread``: no parallel regions to wait at.
 
-Each variant is timed idle and with a second process keeping one core busy (a pure-Python
-spin loop, started before the timing and killed after). Particle-steps per second =
+Each variant is timed alone, beside a second process keeping one core busy (a pure-Python
+spin loop, started before the timing and killed after), and as two identical runs at once
+(what a study beside a solve, two Dask workers or CI meet): the rate of each. Particle-steps per second =
 bodies x steps / seconds of the timed run (after a warm-up run that compiles).
 
     .venv/bin/python benchmarks/dem_contention.py [--steps 4000] [--bodies 2000] [--json out.json]
@@ -43,53 +45,72 @@ print(json.dumps(dict(layer=numba.threading_layer(), threads=numba.get_num_threa
 
 VARIANTS = [("omp", {"NUMBA_THREADING_LAYER": "omp"}),
             ("omp passive", {"NUMBA_THREADING_LAYER": "omp", "OMP_WAIT_POLICY": "PASSIVE"}),
-            ("tbb", {"NUMBA_THREADING_LAYER": "tbb"}),
-            ("workqueue", {"NUMBA_THREADING_LAYER": "workqueue"})]
+            ("tbb", {"NUMBA_THREADING_LAYER": "tbb",
+                     "LD_LIBRARY_PATH": os.path.join(sys.prefix, "lib")}),  # pip's libtbb lives there
+            ("workqueue", {"NUMBA_THREADING_LAYER": "workqueue"}),
+            ("omp, 1 thread", {"NUMBA_THREADING_LAYER": "omp", "NUMBA_NUM_THREADS": "1"})]
+
+
+def _parse(p):
+    out, err = p.communicate(timeout=1800)
+    if p.returncode != 0:
+        return dict(error=err.strip().splitlines()[-1] if err.strip() else f"exit {p.returncode}")
+    return json.loads(out.strip().splitlines()[-1])
 
 
 def run(env_extra, n, steps, busy):
+    """``busy``: None (alone), "spin" (a Python loop on one core) or "twin" (two of these runs
+    at once: the rate is their mean)."""
     env = dict(os.environ, **env_extra)
     spinner = None
-    if busy:
+    if busy == "spin":
         spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
         time.sleep(0.5)
+    start = lambda: subprocess.Popen([sys.executable, "-c", CHILD, str(n), str(steps)], env=env,  # noqa: E731
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        p = subprocess.run([sys.executable, "-c", CHILD, str(n), str(steps)], env=env,
-                           capture_output=True, text=True, timeout=1800)
+        procs = [start() for _ in range(2 if busy == "twin" else 1)]
+        res = [_parse(p) for p in procs]
     finally:
         if spinner is not None:
             spinner.kill()
             spinner.wait()
-    if p.returncode != 0:
-        return dict(error=p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"exit {p.returncode}")
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    bad = [r for r in res if "error" in r]
+    if bad:
+        return bad[0]
+    out = dict(res[0])
+    out["rate"] = sum(r["rate"] for r in res) / len(res)
+    return out
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--steps", type=int, default=4000)
+    ap.add_argument("--steps", type=int, default=10000)
     ap.add_argument("--bodies", type=int, default=2000)
-    ap.add_argument("--variants", default=",".join(v for v, _ in VARIANTS))
+    ap.add_argument("--variants", default=";".join(v for v, _ in VARIANTS), help="names separated by ;")
     ap.add_argument("--json")
     args = ap.parse_args()
-    want = args.variants.split(",")
+    want = [v.strip() for v in args.variants.split(";")]
     rows = []
     for name, env in VARIANTS:
         if name not in want:
             continue
-        idle = run(env, args.bodies, args.steps, busy=False)
-        busy = run(env, args.bodies, args.steps, busy=True)
-        rows.append(dict(variant=name, idle=idle, busy=busy))
+        row = dict(variant=name)
+        for mode in (None, "spin", "twin"):
+            row[mode or "idle"] = run(env, args.bodies, args.steps, busy=mode)
+        rows.append(row)
         print(rows[-1], flush=True)
     print()
-    print(f"{'variant':14} {'layer':10} {'idle M/s':>9} {'busy M/s':>9} {'busy/idle':>9}")
+    print(f"{'variant':14} {'layer':10} {'alone M/s':>9} {'beside a busy core':>18} {'ratio':>6} "
+          f"{'two runs at once, each':>22} {'ratio':>6}")
     for r in rows:
-        i, b = r["idle"], r["busy"]
-        if "error" in i or "error" in b:
-            print(f"{r['variant']:14} {'':10} error: {i.get('error') or b.get('error')}")
+        i, b, t = r["idle"], r["spin"], r["twin"]
+        err = next((x["error"] for x in (i, b, t) if "error" in x), None)
+        if err:
+            print(f"{r['variant']:14} {'':10} error: {err}")
             continue
-        print(f"{r['variant']:14} {i['layer']:10} {i['rate'] / 1e6:9.2f} {b['rate'] / 1e6:9.2f} "
-              f"{b['rate'] / i['rate']:9.2f}")
+        print(f"{r['variant']:14} {i['layer']:10} {i['rate'] / 1e6:9.2f} {b['rate'] / 1e6:18.2f} "
+              f"{b['rate'] / i['rate']:6.2f} {t['rate'] / 1e6:22.2f} {t['rate'] / i['rate']:6.2f}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=2)

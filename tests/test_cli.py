@@ -374,3 +374,23 @@ def test_solve_says_how_it_read_a_grey_image(tmp_path, capsys):
         assert f"porosity   {phi:.5f} (pore = grey {sign} 90)" in capsys.readouterr().out
     assert main(["solve", str(f), "--voxel-size", "1e-6", "--threshold", "90", "--axis", "z", "--quiet"]) == 0
     assert f"porosity {(grey < 90).mean():.4f} (pore = grey < 90)" in capsys.readouterr().out
+
+
+def test_threads_option_sets_the_compute_threads_and_refuses_bad_counts(small, capsys, monkeypatch):
+    """Every command takes --threads N (numba's thread count); a count outside 1..cores is bad
+    input (exit 2, one line)."""
+    import numba
+
+    import voxperm.cli._main as m
+
+    seen = []
+    monkeypatch.setattr(numba, "set_num_threads", lambda n: seen.append(n))
+    assert main(["solve", str(small), "--axis", "z", "--threads", "1", "--quiet"]) == 0
+    assert seen == [1]
+    capsys.readouterr()
+    top = numba.config.NUMBA_NUM_THREADS
+    assert main(["solve", str(small), "--threads", str(top + 1), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"outside 1 to {top}" in err[0]
+    assert main(["pack", "--threads", "0", "--out", "x.h5"]) == 2
+    assert m.set_threads(None) is None and seen == [1]

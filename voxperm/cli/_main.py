@@ -15,7 +15,7 @@ import argparse
 import re
 
 from .._version import __version__
-from ..errors import VoxpermError
+from ..errors import InputError, VoxpermError
 from . import dem, image, pnm, raster, study, view
 from ._common import say_error
 
@@ -67,7 +67,33 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     for group in GROUPS:
         group.register(sub)
+    for cmd in sub.choices.values():
+        cmd.add_argument("--threads", type=int, metavar="N",
+                         help="compute threads (default: every core); 1 when the machine is shared "
+                              "with another run: results do not depend on it")
     return p
+
+
+def set_threads(n) -> None:
+    """Use ``n`` numba threads (None: leave the default, every core).
+
+    Parameters
+    ----------
+    n : int or None
+
+    Raises
+    ------
+    InputError
+        For a count below 1 or above the cores numba was started with.
+    """
+    if n is None:
+        return
+    import numba
+
+    top = numba.config.NUMBA_NUM_THREADS
+    if not 1 <= n <= top:
+        raise InputError(f"--threads {n} is outside 1 to {top} (the cores available): pick one in that range")
+    numba.set_num_threads(n)
 
 
 def main(argv=None) -> int:
@@ -85,6 +111,7 @@ def main(argv=None) -> int:
     """
     args = build_parser().parse_args(argv)
     try:
+        set_threads(getattr(args, "threads", None))
         return args.func(args)
     except VoxpermError as e:
         say_error(cli_message(str(e)))
