@@ -19,6 +19,7 @@ from . import _stepper
 from ._contact import BOND_T, HERTZ, HERTZ_MIN_OVERLAP, LINEAR, damping_ratio, pair_constants
 from ._forces import HIST
 from .particles import Assembly
+from .threads import ThreadChooser
 from .timestep import critical_time_step
 
 __all__ = ["Fluid", "Walls", "Settings", "Simulation", "BlowUpError"]
@@ -220,6 +221,19 @@ class Settings:
         return d
 
 
+def _aligned(step: int, k: int, left: int) -> int:
+    """A chunk of about ``k`` steps from global step ``step`` that ends where one call of the
+    compiled loop would refresh its drag factors anyway (a multiple of ``CHECK_EVERY``), or at
+    the end of the run: the chunks then give the very state of one call."""
+    if k >= left:
+        return left
+    e = _stepper.CHECK_EVERY
+    end = ((step + k) // e) * e
+    if end <= step:
+        end = ((step // e) + 1) * e
+    return min(left, end - step)
+
+
 class Simulation:
     """Time integration of an :class:`~voxperm.dem.particles.Assembly`.
 
@@ -392,6 +406,11 @@ class Simulation:
     def run(self, steps: int):
         """Advance ``steps`` time steps.
 
+        The steps run in chunks of about a quarter second, each with all of numba's threads
+        or with one, whichever :class:`~voxperm.dem.threads.ThreadChooser` measured faster
+        lately (one thread wins beside another busy process); the result does not depend on
+        it.
+
         Parameters
         ----------
         steps : int
@@ -407,6 +426,31 @@ class Simulation:
         steps = int(steps)
         if steps <= 0:
             return
+        import numba
+
+        top = numba.get_num_threads()
+        ch = getattr(self, "_threads", None)
+        if ch is None or ch.top != top:
+            ch = self._threads = ThreadChooser(top)
+        done, last_n, last_s = 0, 0, 0.0
+        try:
+            while done < steps:
+                k = _aligned(self.step, ch.chunk_steps(steps - done, last_n, last_s), steps - done)
+                n = ch.threads()
+                if n != top:
+                    numba.set_num_threads(n)
+                t0 = ch.clock()
+                self._advance(k)
+                last_s, last_n = ch.clock() - t0, k
+                ch.record(n, k, last_s)
+                if n != top:
+                    numba.set_num_threads(top)
+                done += k
+        finally:
+            numba.set_num_threads(top)
+
+    def _advance(self, steps: int):
+        """``steps`` steps in one call of the compiled loop (see :meth:`run`)."""
         s = self.settings
         status, info, dt, t, step, nl = _stepper.advance(
             steps, self.dt, self.t, self.step, self._bodies(), self._pebbles(), self.nlist,

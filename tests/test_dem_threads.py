@@ -1,0 +1,67 @@
+"""The DEM's thread choice: the faster of all threads and one, measured chunk by chunk,
+never changing the result."""
+import numpy as np
+
+from voxperm.dem.config import PackConfig
+from voxperm.dem.pluviation import make_simulation, release_assembly
+from voxperm.dem.threads import PROBE_EVERY, ThreadChooser
+
+
+def _run(ch, rates, chunks):
+    """Drive the chooser with the steps/s each count gives; return the counts it used."""
+    used = []
+    for _ in range(chunks):
+        n = ch.threads()
+        used.append(n)
+        ch.record(n, 1000, 1000 / rates[n])
+    return used
+
+
+def test_alone_it_keeps_all_threads_and_probes_one_rarely():
+    used = _run(ThreadChooser(2), {2: 10e6, 1: 7e6}, 200)
+    assert used[:3] == [2, 2, 1]                         # warm-up, a measure, one probe
+    assert used.count(1) <= 200 // PROBE_EVERY + 2       # the rare probes only
+    assert all(n == 2 for n in used[3:3 + PROBE_EVERY])
+
+
+def test_beside_a_busy_core_it_moves_to_one_thread_and_stays():
+    used = _run(ThreadChooser(2), {2: 1.2e6, 1: 6e6}, 200)
+    assert used[3:].count(1) >= len(used[3:]) - 200 // PROBE_EVERY - 1
+
+
+def test_it_follows_a_change_of_conditions():
+    ch = ThreadChooser(2)
+    _run(ch, {2: 10e6, 1: 7e6}, 40)
+    late = _run(ch, {2: 1.2e6, 1: 6e6}, 40)      # another process starts
+    assert late[-20:].count(1) >= 18
+    back = _run(ch, {2: 10e6, 1: 7e6}, 60)       # and stops
+    assert back[-20:].count(2) >= 18
+
+
+def test_one_thread_leaves_nothing_to_choose():
+    ch = ThreadChooser(1)
+    assert _run(ch, {1: 5e6}, 10) == [1] * 10
+
+
+def test_chunked_runs_equal_one_call_of_the_compiled_loop(monkeypatch):
+    # run() splits the steps into timed chunks with either thread count; the state must be
+    # that of one uninterrupted call, bit for bit.  Forced here: chunks of about 37 steps,
+    # the thread count alternating, a run that starts off the chunk grid (step 1000)
+    import itertools
+
+    cfg = PackConfig(n_particles=150, box_size=(40e-6, 40e-6), periodic=True, release_height=5e-6, seed=3)
+    a = make_simulation(cfg, *release_assembly(cfg))
+    b = make_simulation(cfg, *release_assembly(cfg))
+    a._advance(1000)
+    b._advance(1000)
+    counts = itertools.cycle([1, 2])
+    monkeypatch.setattr(ThreadChooser, "chunk_steps", lambda self, left, n, s: min(left, 37))
+    monkeypatch.setattr(ThreadChooser, "threads", lambda self: next(counts))
+    monkeypatch.setattr(ThreadChooser, "__init__", lambda self, top, clock=None: (
+        setattr(self, "top", 2), setattr(self, "clock", __import__("time").perf_counter)) and None)
+    monkeypatch.setattr(ThreadChooser, "record", lambda self, n, k, sec: None)
+    a.run(3000)
+    b._advance(3000)
+    assert a.step == b.step
+    assert np.array_equal(a.pos, b.pos) and np.array_equal(a.vel, b.vel)
+    assert np.array_equal(a.angmom, b.angmom)
