@@ -69,8 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
         group.register(sub)
     for cmd in sub.choices.values():
         cmd.add_argument("--threads", type=int, metavar="N",
-                         help="compute threads (default: every core); 1 when the machine is shared "
-                              "with another run: results do not depend on it")
+                         help="most compute threads (default: every core; the DEM uses all or one, "
+                              "whichever runs faster); results do not depend on it")
     return p
 
 
