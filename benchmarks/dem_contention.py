@@ -15,7 +15,8 @@ spin loop, started before the timing and killed after), and as two identical run
 (what a study beside a solve, two Dask workers or CI meet): the rate of each. Particle-steps per second =
 bodies x steps / seconds of the timed run (after a warm-up run that compiles).
 
-    .venv/bin/python benchmarks/dem_contention.py [--steps 4000] [--bodies 2000] [--json out.json]
+    .venv/bin/python benchmarks/dem_contention.py [--steps 10000] [--bodies 2000] [--json out.json]
+        [--variants "omp;tbb"] [--code /path/to/older/checkout]
 """
 from __future__ import annotations
 
@@ -88,6 +89,8 @@ def main():
     ap.add_argument("--steps", type=int, default=10000)
     ap.add_argument("--bodies", type=int, default=2000)
     ap.add_argument("--variants", default=";".join(v for v, _ in VARIANTS), help="names separated by ;")
+    ap.add_argument("--code", help="run this checkout's voxperm instead (e.g. a git worktree of an "
+                                   "older commit, to compare in one run)")
     ap.add_argument("--json")
     args = ap.parse_args()
     want = [v.strip() for v in args.variants.split(";")]
@@ -95,7 +98,8 @@ def main():
     for name, env in VARIANTS:
         if name not in want:
             continue
-        row = dict(variant=name)
+        row = dict(variant=name, code=args.code or "this checkout")
+        env = dict(env, PYTHONPATH=args.code) if args.code else env
         for mode in (None, "spin", "twin"):
             row[mode or "idle"] = run(env, args.bodies, args.steps, busy=mode)
         rows.append(row)
