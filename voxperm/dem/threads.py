@@ -57,7 +57,12 @@ class ThreadChooser:
         self.probe_next = False
 
     def other(self) -> int:
-        """The count not in use."""
+        """The count not in use.
+
+        Returns
+        -------
+        int
+        """
         return 1 if self.current == self.top else self.top
 
     def threads(self) -> int:
