@@ -62,6 +62,22 @@ def test_chunked_runs_equal_one_call_of_the_compiled_loop(monkeypatch):
     monkeypatch.setattr(ThreadChooser, "record", lambda self, n, k, sec: None)
     a.run(3000)
     b._advance(3000)
+    _same(a, b)
+    # loading: a top wall, dry, local damping (whose sign comes from the loop's angular
+    # velocities) and Hertz contacts, from the bed just made
+    from voxperm.dem.compaction import CompactionConfig, prepare
+    from voxperm.dem.packing import Packing
+
+    pk = Packing(assembly=a.assembly, lo=a.lo, hi=a.hi, periodic=a.periodic, walls=a.walls)
+    lcfg = CompactionConfig(stresses_mpa=(0, 1), youngs_modulus=1e10, contact_law="hertz")
+    c, d = prepare(pk, lcfg), prepare(pk, lcfg)
+    assert c.settings.local_damping > 0
+    c.run(2000)
+    d._advance(2000)
+    _same(c, d)
+
+
+def _same(a, b):
     assert a.step == b.step
-    assert np.array_equal(a.pos, b.pos) and np.array_equal(a.vel, b.vel)
-    assert np.array_equal(a.angmom, b.angmom)
+    for name in ("pos", "vel", "angmom", "omega", "quat"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name

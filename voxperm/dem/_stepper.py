@@ -202,11 +202,15 @@ def _check(vel, ppos, prad, nbr, start, ov, max_overlap):
 
 @nb.njit(cache=True)
 def advance(nsteps, dt, t, step, bodies, pebbles, nlist, walls, fluid, gravity,
-            lo, hi, periodic, skin, cell, safety, auto_dt, max_overlap, ke_limit, contact):
+            lo, hi, periodic, skin, cell, safety, auto_dt, max_overlap, ke_limit, contact,
+            final_omega=True):
     """Run ``nsteps`` velocity-Verlet steps.  Returns
     ``(status, info, dt, t, step, nlist)``; ``status`` is OK or a BLOWUP code
     (then ``step`` is the failing step and ``info`` the offending value).
-    ``contact`` = (law, Poisson ratio), see :mod:`voxperm.dem._contact`."""
+    ``contact`` = (law, Poisson ratio), see :mod:`voxperm.dem._contact`.
+    ``final_omega``: set the angular velocities from the final angular momenta at the
+    end (what a caller reads); False leaves the loop's own, so a run split into calls
+    continues exactly as one call (the local damping takes its sign from them)."""
     (pos, vel, angmom, quat, force, torque, omega, mass, inertia, weight, drag_d, bradius,
      kn_b, ks_b, zeta_b, mu_b, mur_b, is_sphere, fixed, fixed_rot, pstart) = bodies
     ppos, prad, pbody, poff, pf, pt = pebbles
@@ -283,5 +287,6 @@ def advance(nsteps, dt, t, step, bodies, pebbles, nlist, walls, fluid, gravity,
                                       bradius, kn_b, ks_b, start, nbr, ov, hist, wov, wall_kn,
                                       pconst,
                                       rv_b, law, nu)
-    omega_world(quat, angmom, inertia, is_sphere, fixed_rot, omega)
+    if final_omega:
+        omega_world(quat, angmom, inertia, is_sphere, fixed_rot, omega)
     return status, info, dt, t, step, (start, nbr, hist, rstart, rk, pconst, fc, tq, ov, ref)

@@ -440,7 +440,7 @@ class Simulation:
                 if n != top:
                     numba.set_num_threads(n)
                 t0 = ch.clock()
-                self._advance(k)
+                self._advance(k, final=done + k >= steps)
                 last_s, last_n = ch.clock() - t0, k
                 ch.record(n, k, last_s)
                 if n != top:
@@ -449,14 +449,15 @@ class Simulation:
         finally:
             numba.set_num_threads(top)
 
-    def _advance(self, steps: int):
-        """``steps`` steps in one call of the compiled loop (see :meth:`run`)."""
+    def _advance(self, steps: int, final: bool = True):
+        """``steps`` steps in one call of the compiled loop (see :meth:`run`); ``final``
+        False for a chunk that the same run continues."""
         s = self.settings
         status, info, dt, t, step, nl = _stepper.advance(
             steps, self.dt, self.t, self.step, self._bodies(), self._pebbles(), self.nlist,
             self._walls(), self._fluid(), np.asarray(s.gravity, float), self.lo, self.hi,
             self.periodic, self.skin, self.cell, s.safety, s.dt is None, s.max_overlap,
-            s.ke_limit or 0.0, self.contact)
+            s.ke_limit or 0.0, self.contact, bool(final))
         self.nlist = nl
         self.dt, self.t, self.step = dt, t, step
         if status != _stepper.OK:
