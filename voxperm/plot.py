@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError, MissingDependencyError
+from .errors import InputError, MissingDependencyError, VoxpermError
 from .io.images import atomic_write, check_pore
 from .porespace import AXES, flowing_fluid, percolating_fluid_periodic
 
-__all__ = ["slice_figure", "histogram_figure", "render_3d", "save_figure", "flow_classes", "speed_of"]
+__all__ = ["slice_figure", "histogram_figure", "render_3d", "save_figure", "flow_classes", "speed_of",
+           "offscreen_png", "voxel_grid", "surface"]
 
 _SOLID, _ISOLATED, _FLOWING = 0, 1, 2
 
@@ -297,27 +298,14 @@ def render_3d(pore, path, *, axis="z", bc="walls", speed=None, voxel_size=1.0, w
     MissingDependencyError
         Without pyvista, or where VTK cannot render off-screen (no OSMesa or EGL).
     """
-    from pathlib import Path
-
-    try:
-        import pyvista as pv
-    except ImportError:
-        raise MissingDependencyError("3D renders need pyvista: pip install pyvista "
-                                     "(or pip install \"voxperm[viz]\")") from None
     classes = flow_classes(pore, axis, bc)
-    grid = pv.ImageData(dimensions=np.array(classes.shape) + 1,
-                        spacing=tuple(np.broadcast_to(np.asarray(voxel_size, float), 3)))
-    grid.cell_data["class"] = classes.ravel(order="F")
-    if speed is not None:
-        grid.cell_data["speed"] = np.asarray(speed, float).ravel(order="F")
-    path = Path(path)
-    surface = lambda m: m.extract_surface(algorithm="dataset_surface")  # noqa: E731
-    try:
-        pl = pv.Plotter(off_screen=True, window_size=list(window))
-        solid = grid.threshold([_SOLID - 0.5, _SOLID + 0.5], scalars="class")
+
+    def draw(pl, pv):
+        grid = voxel_grid(pv, classes.shape, voxel_size, cls=classes)
+        solid = grid.threshold([_SOLID - 0.5, _SOLID + 0.5], scalars="cls")
         if solid.n_cells:
             pl.add_mesh(surface(solid), color="#9a9a9a", opacity=0.25 if speed is not None else 1.0)
-        iso = grid.threshold([_ISOLATED - 0.5, _ISOLATED + 0.5], scalars="class")
+        iso = grid.threshold([_ISOLATED - 0.5, _ISOLATED + 0.5], scalars="cls")
         if iso.n_cells:
             pl.add_mesh(surface(iso), color="#e0a040")
         if speed is not None:
@@ -332,13 +320,92 @@ def render_3d(pore, path, *, axis="z", bc="walls", speed=None, voxel_size=1.0, w
         pl.add_mesh(grid.outline(), color="black")
         pl.show_axes()
         pl.camera_position = "iso"
+
+    return offscreen_png(path, draw, window)
+
+
+def voxel_grid(pv, shape, voxel_size, **cells):
+    """A pyvista ``ImageData`` of one cell per voxel with the given cell arrays (x fastest).
+
+    Parameters
+    ----------
+    pv : module
+        pyvista.
+    shape : tuple of 3 int
+    voxel_size : float or sequence of 3 float
+    **cells
+        Name -> array of ``shape``.
+
+    Returns
+    -------
+    pyvista.ImageData
+    """
+    grid = pv.ImageData(dimensions=np.array(shape) + 1,
+                        spacing=tuple(np.broadcast_to(np.asarray(voxel_size, float), 3)))
+    for name, a in cells.items():
+        grid.cell_data[name] = np.asarray(a).ravel(order="F")
+    return grid
+
+
+def surface(mesh):
+    """The outer surface of a thresholded voxel mesh (pyvista's ``dataset_surface``).
+
+    Parameters
+    ----------
+    mesh : pyvista.DataSet
+
+    Returns
+    -------
+    pyvista.PolyData
+    """
+    try:
+        return mesh.extract_surface(algorithm="dataset_surface")
+    except TypeError:          # pyvista before the algorithm keyword
+        return mesh.extract_surface()
+
+
+def offscreen_png(path, draw, window=(900, 700)):
+    """Render ``draw(plotter, pyvista)`` off-screen and write the picture to ``path`` (PNG,
+    through a temporary file).
+
+    Parameters
+    ----------
+    path : str or Path
+    draw : callable
+        Adds the meshes to the plotter.
+    window : (int, int)
+        Pixels.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    MissingDependencyError
+        Without pyvista (the ``viz`` extra), or when no off-screen OpenGL context can be
+        made (a headless machine needs Xvfb, or a VTK built with OSMesa or EGL).
+    """
+    from pathlib import Path
+
+    try:
+        import pyvista as pv
+    except ImportError:
+        raise MissingDependencyError('3D rendering needs pyvista: pip install -e ".[viz]"') from None
+    try:
+        pl = pv.Plotter(off_screen=True, window_size=list(window))
+        draw(pl, pv)
         img = pl.screenshot(return_img=True)
         pl.close()
-    except (RuntimeError, OSError) as exc:
-        raise MissingDependencyError(f"VTK could not render off-screen ({exc}): install OSMesa or EGL "
-                                     "(e.g. apt install libosmesa6) or use the slices") from None
+    except VoxpermError:
+        raise
+    except Exception as e:
+        raise MissingDependencyError(f"off-screen rendering failed ({e.__class__.__name__}: {e}); on a headless "
+                                     "machine run under Xvfb (pyvista.start_xvfb()) or install a VTK with "
+                                     "OSMesa/EGL (pip install vtk-osmesa)") from None
     from PIL import Image
 
+    path = Path(path)
     with atomic_write(path) as tmp:
         Image.fromarray(np.asarray(img)).save(tmp, format="PNG")
     return path

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, MissingDependencyError, VoxpermError
+from ..errors import InputError
 from ..io.fields import write_image_vti, write_network_vtp
 
 __all__ = ["export_vtk", "render_png"]
@@ -98,35 +98,20 @@ def render_png(path, pore, voxel_size, network_vtp=None, size=(900, 700)) -> Pat
     Raises
     ------
     MissingDependencyError
-        Without pyvista (the ``viz`` extra).
-    VoxpermError
-        When no OpenGL context can be made (a headless machine needs Xvfb, or
-        a VTK built with OSMesa or EGL).
+        Without pyvista (the ``viz`` extra), or when no OpenGL context can be made (a
+        headless machine needs Xvfb, or a VTK built with OSMesa or EGL); see
+        :func:`voxperm.plot.offscreen_png`.
     """
-    try:
-        import pyvista as pv
-    except ImportError:
-        raise MissingDependencyError('rendering needs pyvista: pip install -e ".[viz]"') from None
-    grid = pv.ImageData(dimensions=np.array(pore.shape) + 1, spacing=voxel_size)
-    grid.cell_data["solid"] = (~np.asarray(pore, bool)).ravel(order="F").astype(np.uint8)
-    try:
-        pl = pv.Plotter(off_screen=True, window_size=size)
-        solid = grid.threshold(0.5, scalars="solid")
-        try:
-            surf = solid.extract_surface(algorithm="dataset_surface")
-        except TypeError:          # pyvista before the algorithm keyword
-            surf = solid.extract_surface()
-        pl.add_mesh(surf, color="tan", opacity=0.35)
+    from ..plot import offscreen_png, surface, voxel_grid
+
+    def draw(pl, pv):
+        grid = voxel_grid(pv, pore.shape, voxel_size, solid=(~np.asarray(pore, bool)).astype(np.uint8))
+        pl.add_mesh(surface(grid.threshold(0.5, scalars="solid")), color="tan", opacity=0.35)
         if network_vtp is not None:
             net = pv.read(str(network_vtp))
             pl.add_mesh(net, color="steelblue", line_width=2)
-            pl.add_mesh(net.glyph(geom=pv.Sphere(radius=voxel_size[0]), scale=False, orient=False),
-                        color="navy")
+            r = float(np.broadcast_to(np.asarray(voxel_size, float), 3)[0])
+            pl.add_mesh(net.glyph(geom=pv.Sphere(radius=r), scale=False, orient=False), color="navy")
         pl.show_axes()
-        pl.screenshot(str(path))
-        pl.close()
-    except Exception as e:
-        raise VoxpermError(f"off-screen rendering failed ({e.__class__.__name__}: {e}); on a headless "
-                           "machine run under Xvfb (pyvista.start_xvfb()) or install a VTK with "
-                           "OSMesa/EGL (pip install vtk-osmesa)") from None
-    return Path(path)
+
+    return offscreen_png(path, draw, size)
