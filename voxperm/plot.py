@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import InputError, MissingDependencyError, VoxpermError
-from .io.images import atomic_write, check_pore
+from .io.images import atomic_write, check_pore, grey_histogram
 from .porespace import AXES, flowing_fluid, percolating_fluid_periodic
 
 __all__ = ["slice_figure", "histogram_figure", "render_3d", "save_figure", "flow_classes", "speed_of",
@@ -226,12 +226,9 @@ def histogram_figure(grey, threshold=None, *, pore="below", title=None):
     g = np.asarray(grey)
     fig = Figure(figsize=(6.5, 3.6), layout="constrained")
     ax = fig.subplots()
-    if g.dtype.kind in "biu" and int(g.max()) - int(g.min()) < 1024:
-        counts = np.bincount(g.ravel().astype(np.int64) - int(g.min()))
-        x = np.arange(int(g.min()), int(g.max()) + 1)
-        ax.bar(x, counts, width=1.0, color="#808080")
-    else:
-        ax.hist(g.ravel(), bins=256, color="#808080")
+    counts, edges, centres = grey_histogram(g)
+    width = float(edges[1] - edges[0]) if edges.size > 1 else 1.0
+    ax.bar(centres, counts, width=width, color="#808080")
     ax.set_yscale("log")
     ax.set_xlabel("grey value")
     ax.set_ylabel("voxels")

@@ -37,7 +37,7 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["ImageError", "VoxelImage", "read_image", "write_image", "to_pore", "check_pore", "otsu_threshold",
-           "threshold_range", "resolve_threshold", "parse_voxel_size", "read_array"]
+           "grey_histogram", "threshold_range", "resolve_threshold", "parse_voxel_size", "read_array"]
 
 
 class ImageError(InputError):
@@ -179,6 +179,41 @@ def _fmt_values(vals, n=6):
     return s + (f", ... ({len(vals)} distinct)" if len(vals) > n else "")
 
 
+def grey_histogram(arr, bins: int = 256, max_levels: int = 1024):
+    """Counts of an image's grey values: one bin per level for an integer image of fewer
+    than ``max_levels`` levels, else ``bins`` equal bins between its extremes.
+
+    Parameters
+    ----------
+    arr : ndarray
+        Grey values (not all equal).
+    bins : int
+    max_levels : int
+
+    Returns
+    -------
+    counts : int ndarray
+    edges : float ndarray
+        The low edge of each bin (the level itself for one bin per level).
+    centres : float ndarray
+        Each bin's centre (the level itself for one bin per level).
+
+    Examples
+    --------
+    >>> counts, edges, _ = grey_histogram(np.array([3, 3, 5], np.uint8))
+    >>> counts.tolist(), edges.tolist()
+    ([2, 0, 1], [3.0, 4.0, 5.0])
+    """
+    a = np.asarray(arr)
+    lo, hi = a.min(), a.max()
+    if a.dtype.kind in "biu" and int(hi) - int(lo) < max_levels:
+        counts = np.bincount(a.ravel().astype(np.int64) - int(lo))
+        levels = np.arange(int(lo), int(hi) + 1, dtype=float)
+        return counts, levels, levels
+    counts, e = np.histogram(a, bins=bins, range=(float(lo), float(hi)))
+    return counts, e[:-1], 0.5 * (e[:-1] + e[1:])
+
+
 def otsu_threshold(arr, bins: int = 256) -> float:
     """Otsu's grey threshold: the split of the histogram that maximises the variance between
     the two classes (Otsu 1979, IEEE Trans. Syst. Man Cybern. 9, 62-66).
@@ -213,14 +248,7 @@ def otsu_threshold(arr, bins: int = 256) -> float:
     lo, hi = (a.min(), a.max()) if a.size else (0, 0)
     if not hi > lo:
         raise ImageError("the image has a single grey value: there is nothing to threshold")
-    if a.dtype.kind in "biu" and int(hi) - int(lo) < bins:
-        counts = np.bincount((a.ravel().astype(np.int64) - int(lo)))
-        edges = np.arange(int(lo), int(hi) + 1, dtype=float)     # T candidates: each level
-        centres = edges
-    else:
-        counts, e = np.histogram(a, bins=bins, range=(float(lo), float(hi)))
-        edges = e[:-1]
-        centres = 0.5 * (e[:-1] + e[1:])
+    counts, edges, centres = grey_histogram(a, bins=bins, max_levels=bins)   # T candidates: edges[1:]
     w = counts.astype(float)
     c0 = np.cumsum(w)[:-1]                      # weight below candidate T = edges[1:]
     m0 = np.cumsum(w * centres)[:-1]
@@ -268,14 +296,8 @@ def threshold_range(arr, factor: float = 2.0, smooth: int = 9) -> tuple:
     """
     a = np.asarray(arr)
     t = otsu_threshold(a)
-    if a.dtype.kind in "biu" and int(a.max()) - int(a.min()) < 1024:
-        lo0 = int(a.min())
-        counts = np.bincount(a.ravel().astype(np.int64) - lo0).astype(float)
-        levels = np.arange(lo0, lo0 + counts.size, dtype=float)
-    else:
-        counts, e = np.histogram(a, bins=256, range=(float(a.min()), float(a.max())))
-        counts = counts.astype(float)
-        levels = e[:-1]
+    counts, levels, _ = grey_histogram(a)
+    counts = counts.astype(float)
     k = max(1, int(smooth))
     sm = np.convolve(counts, np.ones(k) / k, mode="same")
     j = int(np.searchsorted(levels, t))
