@@ -54,17 +54,17 @@ def main(argv=None):
     t_start = time.perf_counter()
 
     # 1. the grey values and the threshold
-    grey = read_array(src)
-    n = min(args.size, *grey.shape)
-    c = [(s - n) // 2 for s in grey.shape]
-    grey = grey[c[0]:c[0] + n, c[1]:c[1] + n, c[2]:c[2] + n]
+    full = read_array(src)
+    n = min(args.size, *full.shape)
+    c = [(s - n) // 2 for s in full.shape]
+    grey = full[c[0]:c[0] + n, c[1]:c[1] + n, c[2]:c[2] + n]
     im = read_image(src, voxel_size=args.voxel_size, threshold="otsu", pore=args.pore)
     t = im.attrs["threshold"]
-    lo, valley, hi = threshold_range(read_array(src))
+    lo, valley, hi = threshold_range(full)
     in_valley = lo <= t <= hi
     say(f"{src.name}: {im.attrs['reading_rule']}; the histogram's valley allows {lo:g} to {hi:g} "
         f"(minimum at {valley:g}){'' if in_valley else ' -- Otsu falls outside it: check the histogram'}")
-    plot.save_figure(plot.histogram_figure(read_array(src), t, pore=args.pore,
+    plot.save_figure(plot.histogram_figure(full, t, pore=args.pore,
                                            title=f"{src.name}: valley {lo:g}-{hi:g}"), out / "histogram.png")
 
     # 2. the segmentation: porosity, percolation, slices

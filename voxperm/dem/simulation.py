@@ -437,14 +437,11 @@ class Simulation:
             while done < steps:
                 k = _aligned(self.step, ch.chunk_steps(steps - done, last_n, last_s), steps - done)
                 n = ch.threads()
-                if n != top:
-                    numba.set_num_threads(n)
+                numba.set_num_threads(n)
                 t0 = ch.clock()
                 self._advance(k, final=done + k >= steps)
                 last_s, last_n = ch.clock() - t0, k
                 ch.record(n, k, last_s)
-                if n != top:
-                    numba.set_num_threads(top)
                 done += k
         finally:
             numba.set_num_threads(top)

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .images import atomic_write
+from .images import atomic_write, open_h5
 
 __all__ = ["write_fields", "read_velocity", "write_image_vti", "write_network_vtp"]
 
@@ -123,18 +123,12 @@ def read_velocity(path, axis, shape=None) -> np.ndarray:
     InputError
         For a file that is not a fields file, has no flow along ``axis`` or another shape.
     """
-    import h5py
-
     path = Path(path)
     if path.suffix.lower() not in (".h5", ".hdf5"):
         raise InputError(f"{path} is not a .h5 fields file: write one with solve --fields OUT.h5")
     if not path.exists():
         raise InputError(f"no such file: {path}")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise InputError(f"cannot read {path} as HDF5 ({exc}): the file is corrupt") from None
-    with f:
+    with open_h5(path) as f:
         groups = sorted(k[5:] for k in f.keys() if k.startswith("flow_"))
         if f"flow_{axis}" not in f:
             raise InputError(f"{path} holds no flow along {axis} (it has {', '.join(groups) or 'none'}): "
