@@ -35,6 +35,9 @@ elif kind == "berea":
 else:
     from voxperm.io.images import read_image
     im = read_image(sys.argv[4], threshold=90, voxel_size=1.3e-6).pore
+if len(sys.argv) > 5 and sys.argv[5]:       # --restart: the lean FGMRES restart, fixed
+    import voxperm.stokes.lean as lean
+    lean.MIN_RESTART = lean.MAX_RESTART = int(sys.argv[5])
 est = estimate_memory(im, axis="z", solver=solver)
 t = time.perf_counter()
 r = permeability(im, 1e-6, axis="z", solver=solver)
@@ -78,6 +81,8 @@ def main():
     ap.add_argument("--sizes", default="64,128,192", help="pack edges, comma-separated")
     ap.add_argument("--no-ct", action="store_true", help="packs only")
     ap.add_argument("--solvers", default="assembled,lean")
+    ap.add_argument("--restart", type=int, help="fix the lean solver's FGMRES restart (default: from the "
+                    "memory budget)")
     ap.add_argument("--json", help="also write the rows as JSON")
     args = ap.parse_args()
     solvers = args.solvers.split(",")
@@ -98,7 +103,7 @@ def main():
         done = {}
         for s in solvers:
             ref_ms = _machine_ms()
-            r, err = _run([kind, n, s, path])
+            r, err = _run([kind, n, s, path, args.restart or ""])
             if r is None:
                 print(f"{name:>16} {s:>9} failed: {err}", flush=True)
                 continue

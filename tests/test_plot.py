@@ -88,3 +88,17 @@ def test_voxperm_view_writes_the_figures_and_refuses_bad_input(tmp_path):
     p = run("view", str(img), "--slice", "a,b", "--out", str(tmp_path / "w.png"))
     assert p.returncode == 2 and "--slice" in p.stderr
     assert not (tmp_path / "w.png").exists()
+
+
+def test_bad_fields_files_and_boundary_names_are_one_line_errors(tmp_path):
+    from voxperm.io.fields import read_velocity
+
+    with pytest.raises(InputError, match="not a .h5 fields file"):
+        read_velocity(tmp_path / "flow.vti", "z")
+    with pytest.raises(InputError, match="no such file"):
+        read_velocity(tmp_path / "flow.h5", "z")
+    (tmp_path / "bad.h5").write_text("not hdf5")
+    with pytest.raises(InputError, match="corrupt or not HDF5"):
+        read_velocity(tmp_path / "bad.h5", "z")
+    with pytest.raises(InputError, match="unknown bc 'wall'"):
+        plot.flow_classes(_channel(), "z", bc="wall")
