@@ -185,13 +185,15 @@ def gather(ppos, prad, pbody, bpos, bvel, bomega, bmass, kn_b, ks_b, zeta_b, mu_
                         + (ppos[p, 1] - wall_p[w, 1]) * wall_n[w, 1]
                         + (ppos[p, 2] - wall_p[w, 2]) * wall_n[w, 2])
                 overlap = prad[p] - dist
+                was = wov[p, w]
                 wov[p, w] = overlap
                 row = p * nw + w
                 if overlap <= 0.0:
-                    for a in range(HIST):
-                        whist[row, a] = 0.0
-                    for a in range(3):
-                        wf[p, w, a] = 0.0
+                    if was > 0.0:      # just opened (apart before: all zero already)
+                        for a in range(HIST):
+                            whist[row, a] = 0.0
+                        for a in range(3):
+                            wf[p, w, a] = 0.0
                     continue
                 n0 = -wall_n[w, 0]
                 n1 = -wall_n[w, 1]

@@ -217,12 +217,13 @@ def drag_factors(vel, mass, inertia, is_sphere, drag_d, drag_coef, fluid_rho, fl
             fac[b, 3 + 2 * k] = itau
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _rotate_axis(w, x, y, z, p0, p1, p2, inertia_k, k, h):
     """Exact free rotation about body axis k for time h: ``q <- q (x) e^{theta/2 e_k}``,
     ``p <- R_k(-theta) p`` for the quaternion ``q = (w, x, y, z)`` and the body-frame
-    angular momentum ``p``; returns the new ``(w, x, y, z, p0, p1, p2)`` (scalars only, so
-    the compiler inlines it and nothing is allocated)."""
+    angular momentum ``p``; returns the new ``(w, x, y, z, p0, p1, p2)``.  Scalars only, and
+    inlined: a call that may raise (its division) would make every array of the calling
+    loop hold a reference count per body, atomically, across the threads."""
     theta = h * (p0 if k == 0 else (p1 if k == 1 else p2)) / inertia_k
     c = math.cos(theta)
     s = math.sin(theta)
@@ -323,6 +324,27 @@ def _disp2_body(b, pstart, ppos, ref, box, periodic):
     return best
 
 
+@nb.njit(cache=True, inline="always")
+def _sphere_axis(x, v, l, f, t, w, m, phi, itau, phr, itr, ld, dt, lo, hi, per, rotates):
+    """One axis of a free sphere's first pass, on scalars: the half kick (velocity and
+    angular momentum), the drift with the periodic wrap, and the kick that predicts the
+    velocities at the end of the step; the same operations in the same order as
+    :func:`kick_body` and :func:`_drift_body` do for a sphere, so the result is theirs bit
+    for bit.  Returns ``(x, v, v_pred, l, l_pred)``."""
+    v = v + (_damped(f, v, ld) / m - v * itau) * phi
+    if rotates:
+        t = _damped(t, w, ld)
+        l = l + (t - l * itr) * phr
+        lp = l + (t - l * itr) * phr
+    else:
+        lp = l
+    x += v * dt
+    if per and (x < lo or x >= hi):
+        x = lo + (x - lo) % (hi - lo)
+    vp = v + (_damped(f, v, ld) / m - v * itau) * phi
+    return x, v, vp, l, lp
+
+
 @nb.njit(cache=True, parallel=True)
 def kick_drift_predict(pos, vel, angmom, quat, force, torque, mass, inertia, is_sphere, fixed,
                        fixed_rot, fac, local_damping, omega, dt, lo, hi, periodic, pstart, poff,
@@ -339,15 +361,39 @@ def kick_drift_predict(pos, vel, angmom, quat, force, torque, mass, inertia, is_
     box = hi - lo
     best = 0.0
     for b in nb.prange(pos.shape[0]):
-        kick_body(b, vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
-                   local_damping, omega, vel, angmom)
-        _drift_body(b, pos, vel, quat, angmom, inertia, is_sphere, fixed, fixed_rot, dt, lo, hi,
-                    periodic)
-        _pebbles_body(b, pos, quat, is_sphere, pstart, poff, ppos)
-        kick_body(b, vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot, fac,
-                   local_damping, omega, vpred, lpred)
-        omega_body(b, quat, lpred, inertia, is_sphere, fixed_rot, omega)
-        best = max(best, _disp2_body(b, pstart, ppos, ref, box, periodic))
+        if is_sphere[b] and not fixed[b] and fac[b, 8] <= 0.0:
+            # a free sphere: the same arithmetic as below, written on scalars (the helpers
+            # below take arrays, which costs reference counting per body; nothing to rotate)
+            p = pstart[b]
+            rotates = not fixed_rot[b]
+            disp = 0.0
+            for a in range(3):
+                x, v, vp, l, lp = _sphere_axis(pos[b, a], vel[b, a], angmom[b, a], force[b, a],
+                                               torque[b, a], omega[b, a], mass[b], fac[b, 0],
+                                               fac[b, 1], fac[b, 2], fac[b, 3], local_damping,
+                                               dt, lo[a], hi[a], periodic[a], rotates)
+                pos[b, a] = x
+                ppos[p, a] = x
+                vel[b, a] = v
+                vpred[b, a] = vp
+                angmom[b, a] = l
+                lpred[b, a] = lp
+                omega[b, a] = lp / inertia[b, 0] if rotates else 0.0
+                d = x - ref[p, a]
+                if periodic[a] and abs(d) > 0.5 * box[a]:
+                    d -= box[a] * np.rint(d / box[a])
+                disp += d * d
+        else:
+            kick_body(b, vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot,
+                      fac, local_damping, omega, vel, angmom)
+            _drift_body(b, pos, vel, quat, angmom, inertia, is_sphere, fixed, fixed_rot, dt, lo,
+                        hi, periodic)
+            _pebbles_body(b, pos, quat, is_sphere, pstart, poff, ppos)
+            kick_body(b, vel, angmom, quat, force, torque, mass, is_sphere, fixed, fixed_rot,
+                      fac, local_damping, omega, vpred, lpred)
+            omega_body(b, quat, lpred, inertia, is_sphere, fixed_rot, omega)
+            disp = _disp2_body(b, pstart, ppos, ref, box, periodic)
+        best = max(best, disp)
     return best
 
 
