@@ -66,7 +66,7 @@ def test_force_passes_hold_no_reference_counts(sim):
      measured) = sim._walls()
     box = sim.hi - sim.lo
     law, nu = int(sim.contact[0]), float(sim.contact[1])
-    pair_args = (ppos, prad, pbody, pos, vel, omega, is_sphere, pconst, start, nbr,
+    pair_args = (ppos, prad, pbody, pstart, pos, vel, omega, is_sphere, pconst, start, nbr,
                  hist.copy(), fc.copy(), tq.copy(), ov.copy(), box, sim.periodic, 0.0, law)
     assert loop_refcounts(_forces.pair_forces, pair_args, FASTMATH) == 0
     fac = np.zeros((len(mass), _motion.DRAG_COLUMNS))

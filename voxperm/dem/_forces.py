@@ -30,8 +30,8 @@ def _wrap(d, L, per):
     return d
 
 
-BLOCK = 32
-"""Pebbles (or bodies) a parallel pass takes as one unit of work (:func:`scatter_stride`)."""
+BLOCK = 16
+"""Bodies the two parallel passes of this module take as one unit of work (:func:`scatter_stride`)."""
 
 
 @nb.njit(cache=True)
@@ -40,12 +40,13 @@ def scatter_stride(n):
     ``q = 0 .. n - 1`` visits every block once, in an order that spreads any run of
     consecutive ``q`` over the whole range.
 
-    The parallel passes take their blocks in this order, so each thread's share (numba
-    gives each a run of consecutive iterations) mixes all parts of the bed: grains are
-    numbered from the bottom up, and during a pluviation the lower half holds all the
-    contacts (2000 spheres: 847 of 847 contacts and 70 % of the pairs in the first half),
-    so numbered in order one thread did all the contact work.  Each block writes only
-    its own rows, so the order changes no result."""
+    Both passes of this module take their blocks of bodies in this order, so each
+    thread's share (numba gives each a run of consecutive iterations) mixes all parts of
+    the bed: grains are numbered from the bottom up, and during a pluviation the lower
+    half holds all the contacts (2000 spheres: 847 of 847 contacts and 70 % of the pairs
+    in the first half), so numbered in order one thread did all the contact work.  The
+    two passes share the blocks the same way, so a thread sums the pair forces it wrote.
+    Each block writes only its own rows, so the order changes no result."""
     if n <= 2:
         return 1
     s = int(0.6180339887498949 * n)
@@ -60,21 +61,22 @@ def scatter_stride(n):
 
 # fast-math without the no-NaN/no-Inf assumptions: NaN still propagates to the checks
 @nb.njit(cache=True, parallel=True, fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
-def pair_forces(ppos, prad, pbody, bpos, bvel, bomega, bsphere, pconst, start, nbr, hist, fc,
-                tq, ov, box, periodic, dt, law):
+def pair_forces(ppos, prad, pbody, pstart, bpos, bvel, bomega, bsphere, pconst, start, nbr,
+                hist, fc, tq, ov, box, periodic, dt, law):
     """Evaluate every listed pair; writes the force on ``i`` (``fc``), the
     torques on the bodies of ``i`` and ``j`` about
     their centres (``tq[k, 0:3]``, ``tq[k, 3:6]``, rolling moment included) and
-    the overlap (``ov``, <= 0 when apart).  ``pconst`` holds the pair constants
+    the overlap (``ov``, <= 0 when apart), body block by body block (``pstart`` the
+    bodies' first pebbles; :func:`scatter_stride`).  ``pconst`` holds the pair constants
     of :func:`voxperm.dem._contact.pair_constants` for the contact law ``law``."""
-    n = ppos.shape[0]
+    nbody = pstart.shape[0] - 1
     Lx, Ly, Lz = box[0], box[1], box[2]
     px, py, pz = periodic[0], periodic[1], periodic[2]
-    nblk = (n + BLOCK - 1) // BLOCK
+    nblk = (nbody + BLOCK - 1) // BLOCK
     stride = scatter_stride(nblk)
     for q in nb.prange(nblk):
         blk = (q * stride) % nblk
-        for i in range(blk * BLOCK, min(n, blk * BLOCK + BLOCK)):
+        for i in range(pstart[blk * BLOCK], pstart[min(nbody, blk * BLOCK + BLOCK)]):
             bi = pbody[i]
             ri = prad[i]
             xi0 = ppos[i, 0]
@@ -185,83 +187,88 @@ def gather(ppos, prad, pbody, bpos, bvel, bomega, bmass, kn_b, ks_b, zeta_b, mu_
     nw = wall_p.shape[0]
     Lx, Ly, Lz = box[0], box[1], box[2]
     px, py, pz = periodic[0], periodic[1], periodic[2]
-    for b in nb.prange(pstart.shape[0] - 1):
-        bx, by, bz = bpos[b, 0], bpos[b, 1], bpos[b, 2]
-        w0, w1, w2 = bomega[b, 0], bomega[b, 1], bomega[b, 2]
-        for p in range(pstart[b], pstart[b + 1]):
-            F0 = 0.0
-            F1 = 0.0
-            F2 = 0.0
-            T0 = 0.0
-            T1 = 0.0
-            T2 = 0.0
-            for t in range(start[p], start[p + 1]):
-                if ov[t] > 0.0 or hist[t, BOND_T] > 0.0:
-                    F0 += fc[t, 0]
-                    F1 += fc[t, 1]
-                    F2 += fc[t, 2]
-                    T0 += tq[t, 0]
-                    T1 += tq[t, 1]
-                    T2 += tq[t, 2]
-            for t in range(rstart[p], rstart[p + 1]):
-                k = rk[t]
-                if ov[k] > 0.0 or hist[k, BOND_T] > 0.0:
-                    F0 -= fc[k, 0]
-                    F1 -= fc[k, 1]
-                    F2 -= fc[k, 2]
-                    T0 += tq[k, 3]
-                    T1 += tq[k, 4]
-                    T2 += tq[k, 5]
-            for w in range(nw):
-                dist = ((ppos[p, 0] - wall_p[w, 0]) * wall_n[w, 0]
-                        + (ppos[p, 1] - wall_p[w, 1]) * wall_n[w, 1]
-                        + (ppos[p, 2] - wall_p[w, 2]) * wall_n[w, 2])
-                overlap = prad[p] - dist
-                was = wov[p, w]
-                wov[p, w] = overlap
-                row = p * nw + w
-                if overlap <= 0.0:
-                    if was > 0.0:      # just opened (apart before: all zero already)
-                        for a in range(HIST):
-                            whist[row, a] = 0.0
-                        for a in range(3):
-                            wf[p, w, a] = 0.0
-                    continue
-                n0 = -wall_n[w, 0]
-                n1 = -wall_n[w, 1]
-                n2 = -wall_n[w, 2]
-                a = prad[p] - 0.5 * overlap
-                l0 = _wrap(ppos[p, 0] + a * n0 - bx, Lx, px)
-                l1 = _wrap(ppos[p, 1] + a * n1 - by, Ly, py)
-                l2 = _wrap(ppos[p, 2] + a * n2 - bz, Lz, pz)
-                v0 = bvel[b, 0] + w1 * l2 - w2 * l1 - wall_v[w, 0]
-                v1 = bvel[b, 1] + w2 * l0 - w0 * l2 - wall_v[w, 1]
-                v2 = bvel[b, 2] + w0 * l1 - w1 * l0 - wall_v[w, 2]
-                c0, c1, c2, c3 = wall_constants(law, nu, kn_b[b], ks_b[b], wall_kn[w], zeta_b[b],
-                                                bmass[b], rv_b[b])
-                kn, ks, cn, ct = contact_springs(law, c0, c1, c2, c3, prad[p], overlap)
-                mu = mu_b[b] if wall_mu[w] < 0.0 else wall_mu[w]
-                fn, f0, f1, f2, m0, m1, m2 = linear_contact(
-                    n0, n1, n2, overlap, v0, v1, v2, w0, w1, w2, dt, kn, ks, cn, ct, mu,
-                    mur_b[b], prad[p], whist, row)
-                F0 += f0
-                F1 += f1
-                F2 += f2
-                T0 += l1 * f2 - l2 * f1 + m0
-                T1 += l2 * f0 - l0 * f2 + m1
-                T2 += l0 * f1 - l1 * f0 + m2
-                wf[p, w, 0] = -f0
-                wf[p, w, 1] = -f1
-                wf[p, w, 2] = -f2
-            pf[p, 0] = F0
-            pf[p, 1] = F1
-            pf[p, 2] = F2
-            pt[p, 0] = T0
-            pt[p, 1] = T1
-            pt[p, 2] = T2
-        sums_body(b, pf, pt, pstart, weight, gravity, force, torque)
-        if kick:
-            if local_damping > 0.0:
-                omega_body(b, quat, angmom, inertia, is_sphere, fixed_rot, bomega)
-            kick_body(b, vel, angmom, quat, force, torque, bmass, is_sphere, fixed, fixed_rot,
-                       fac, local_damping, bomega, vel, angmom)
+    nbody = pstart.shape[0] - 1
+    nblk = (nbody + BLOCK - 1) // BLOCK
+    stride = scatter_stride(nblk)
+    for q in nb.prange(nblk):
+        blk = (q * stride) % nblk
+        for b in range(blk * BLOCK, min(nbody, blk * BLOCK + BLOCK)):
+            bx, by, bz = bpos[b, 0], bpos[b, 1], bpos[b, 2]
+            w0, w1, w2 = bomega[b, 0], bomega[b, 1], bomega[b, 2]
+            for p in range(pstart[b], pstart[b + 1]):
+                F0 = 0.0
+                F1 = 0.0
+                F2 = 0.0
+                T0 = 0.0
+                T1 = 0.0
+                T2 = 0.0
+                for t in range(start[p], start[p + 1]):
+                    if ov[t] > 0.0 or hist[t, BOND_T] > 0.0:
+                        F0 += fc[t, 0]
+                        F1 += fc[t, 1]
+                        F2 += fc[t, 2]
+                        T0 += tq[t, 0]
+                        T1 += tq[t, 1]
+                        T2 += tq[t, 2]
+                for t in range(rstart[p], rstart[p + 1]):
+                    k = rk[t]
+                    if ov[k] > 0.0 or hist[k, BOND_T] > 0.0:
+                        F0 -= fc[k, 0]
+                        F1 -= fc[k, 1]
+                        F2 -= fc[k, 2]
+                        T0 += tq[k, 3]
+                        T1 += tq[k, 4]
+                        T2 += tq[k, 5]
+                for w in range(nw):
+                    dist = ((ppos[p, 0] - wall_p[w, 0]) * wall_n[w, 0]
+                            + (ppos[p, 1] - wall_p[w, 1]) * wall_n[w, 1]
+                            + (ppos[p, 2] - wall_p[w, 2]) * wall_n[w, 2])
+                    overlap = prad[p] - dist
+                    was = wov[p, w]
+                    wov[p, w] = overlap
+                    row = p * nw + w
+                    if overlap <= 0.0:
+                        if was > 0.0:      # just opened (apart before: all zero already)
+                            for a in range(HIST):
+                                whist[row, a] = 0.0
+                            for a in range(3):
+                                wf[p, w, a] = 0.0
+                        continue
+                    n0 = -wall_n[w, 0]
+                    n1 = -wall_n[w, 1]
+                    n2 = -wall_n[w, 2]
+                    a = prad[p] - 0.5 * overlap
+                    l0 = _wrap(ppos[p, 0] + a * n0 - bx, Lx, px)
+                    l1 = _wrap(ppos[p, 1] + a * n1 - by, Ly, py)
+                    l2 = _wrap(ppos[p, 2] + a * n2 - bz, Lz, pz)
+                    v0 = bvel[b, 0] + w1 * l2 - w2 * l1 - wall_v[w, 0]
+                    v1 = bvel[b, 1] + w2 * l0 - w0 * l2 - wall_v[w, 1]
+                    v2 = bvel[b, 2] + w0 * l1 - w1 * l0 - wall_v[w, 2]
+                    c0, c1, c2, c3 = wall_constants(law, nu, kn_b[b], ks_b[b], wall_kn[w], zeta_b[b],
+                                                    bmass[b], rv_b[b])
+                    kn, ks, cn, ct = contact_springs(law, c0, c1, c2, c3, prad[p], overlap)
+                    mu = mu_b[b] if wall_mu[w] < 0.0 else wall_mu[w]
+                    fn, f0, f1, f2, m0, m1, m2 = linear_contact(
+                        n0, n1, n2, overlap, v0, v1, v2, w0, w1, w2, dt, kn, ks, cn, ct, mu,
+                        mur_b[b], prad[p], whist, row)
+                    F0 += f0
+                    F1 += f1
+                    F2 += f2
+                    T0 += l1 * f2 - l2 * f1 + m0
+                    T1 += l2 * f0 - l0 * f2 + m1
+                    T2 += l0 * f1 - l1 * f0 + m2
+                    wf[p, w, 0] = -f0
+                    wf[p, w, 1] = -f1
+                    wf[p, w, 2] = -f2
+                pf[p, 0] = F0
+                pf[p, 1] = F1
+                pf[p, 2] = F2
+                pt[p, 0] = T0
+                pt[p, 1] = T1
+                pt[p, 2] = T2
+            sums_body(b, pf, pt, pstart, weight, gravity, force, torque)
+            if kick:
+                if local_damping > 0.0:
+                    omega_body(b, quat, angmom, inertia, is_sphere, fixed_rot, bomega)
+                kick_body(b, vel, angmom, quat, force, torque, bmass, is_sphere, fixed, fixed_rot,
+                           fac, local_damping, bomega, vel, angmom)
