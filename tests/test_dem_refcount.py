@@ -8,7 +8,9 @@ array and iteration. Both threads then update the same counters: on the 2000-sph
 pluviation that cost the first pass about as much as its arithmetic and made two threads
 no faster than one. These tests compile the step's three parallel passes afresh (the
 cached code cannot be inspected) and count the reference-count calls in their loop bodies
-in the LLVM IR: zero, a property of the code, not of the machine.
+in the LLVM IR: zero, a property of the code, not of the machine. Each fresh parallel
+compilation takes 40-50 s, so the force passes, which never had such counts, are checked
+under ``-m slow``; the first pass, which had 48, in the default run.
 """
 from __future__ import annotations
 
@@ -57,6 +59,7 @@ def test_first_pass_loop_holds_no_reference_counts(sim):
     assert loop_refcounts(_motion.kick_drift_predict, args) == 0
 
 
+@pytest.mark.slow
 def test_force_passes_hold_no_reference_counts(sim):
     (pos, vel, angmom, quat, force, torque, omega, mass, inertia, weight, drag_d, drag_coef,
      bradius, kn_b, ks_b, zeta_b, mu_b, mur_b, is_sphere, fixed, fixed_rot, pstart) = sim._bodies()
@@ -66,7 +69,7 @@ def test_force_passes_hold_no_reference_counts(sim):
      measured) = sim._walls()
     box = sim.hi - sim.lo
     law, nu = int(sim.contact[0]), float(sim.contact[1])
-    pair_args = (ppos, prad, pbody, pstart, pos, vel, omega, is_sphere, pconst, start, nbr,
+    pair_args = (ppos, prad, pbody, pos, vel, omega, is_sphere, pconst, start, nbr,
                  hist.copy(), fc.copy(), tq.copy(), ov.copy(), box, sim.periodic, 0.0, law)
     assert loop_refcounts(_forces.pair_forces, pair_args, FASTMATH) == 0
     fac = np.zeros((len(mass), _motion.DRAG_COLUMNS))

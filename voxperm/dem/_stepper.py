@@ -330,7 +330,7 @@ def advance(nsteps, dt, t, step, bodies, pebbles, nlist, walls, fluid, gravity,
             ov = np.ones(K)      # "was touching": the first evaluation clears stale history
             ref = ppos.copy()
             rebuilt = True
-        pair_forces(ppos, prad, pbody, pstart, pos, vpred, omega, is_sphere, pconst, start, nbr, hist, fc, tq, ov,
+        pair_forces(ppos, prad, pbody, pos, vpred, omega, is_sphere, pconst, start, nbr, hist, fc, tq, ov,
                     box, periodic, dt, law)
         # pebble sums, wall contacts, body sums and the closing half kick
         gather(ppos, prad, pbody, pos, vpred, omega, mass, kn_b, ks_b, zeta_b, mu_b, mur_b,

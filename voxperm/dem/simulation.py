@@ -405,7 +405,7 @@ class Simulation:
         W = self.walls
         box = self.hi - self.lo
         omega_world(self.quat, self.angmom, self.inertia, self.is_sphere, self.fixed_rot, self.omega)
-        pair_forces(self.ppos, self.prad, self.pbody, self.pstart, self.pos, self.vel, self.omega,
+        pair_forces(self.ppos, self.prad, self.pbody, self.pos, self.vel, self.omega,
                     self.is_sphere, pconst,
                     start, nbr, hist, fc, tq, ov, box, self.periodic, dt, self.law)
         motion = (self.pstart, self.weight, np.asarray(self.settings.gravity, float), self.force,
