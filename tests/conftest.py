@@ -56,3 +56,19 @@ def drag_K(n, c_nominal, wall="corner"):
                      wall=wall).axes["x"].k_m2  # cell = 1
     a = (3 * c / (4 * np.pi)) ** (1 / 3)
     return 2 * a * a / (9 * c * k), zick_homsy_K(c)
+
+
+def loop_refcounts(kernel, args, fastmath=False):
+    """numba reference-count calls in the parallel loop bodies of ``kernel`` compiled afresh
+    (cached code cannot be inspected), run on ``args``; the outputs of that run are returned
+    too, as ``(count, result)``."""
+    import re
+
+    import numba as nb
+    fresh = nb.njit(parallel=True, fastmath=fastmath)(kernel.py_func)
+    result = fresh(*args)
+    ir = fresh.inspect_llvm(fresh.signatures[0])
+    bodies = [p.split("\n}\n")[0] for p in re.split(r"\ndefine ", ir)[1:]
+              if "parfor_gufunc" in p[:300] and "__gufunc__" not in p[:100]]
+    assert bodies, "no parallel loop found in the compiled kernel"
+    return sum(b.count("@NRT_incref") + b.count("@NRT_decref") for b in bodies), result

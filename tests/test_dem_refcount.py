@@ -14,11 +14,9 @@ under ``-m slow``; the first pass, which had 48, in the default run.
 """
 from __future__ import annotations
 
-import re
-
-import numba as nb
 import numpy as np
 import pytest
+from conftest import loop_refcounts
 
 from voxperm.dem import _forces, _motion
 from voxperm.dem.config import PackConfig
@@ -36,17 +34,6 @@ def sim():
     return s
 
 
-def loop_refcounts(kernel, args, fastmath=False):
-    """Reference-count calls in the outlined loop bodies of a fresh compilation."""
-    fresh = nb.njit(parallel=True, fastmath=fastmath)(kernel.py_func)
-    fresh(*args)
-    ir = fresh.inspect_llvm(fresh.signatures[0])
-    bodies = [p.split("\n}\n")[0] for p in re.split(r"\ndefine ", ir)[1:]
-              if "parfor_gufunc" in p[:300] and "__gufunc__" not in p[:100]]
-    assert bodies, "no parallel loop found in the compiled kernel"
-    return sum(b.count("@NRT_incref") + b.count("@NRT_decref") for b in bodies)
-
-
 def test_first_pass_loop_holds_no_reference_counts(sim):
     (pos, vel, angmom, quat, force, torque, omega, mass, inertia, weight, drag_d, drag_coef,
      bradius, kn_b, ks_b, zeta_b, mu_b, mur_b, is_sphere, fixed, fixed_rot, pstart) = sim._bodies()
@@ -56,7 +43,7 @@ def test_first_pass_loop_holds_no_reference_counts(sim):
     args = (pos.copy(), vel.copy(), angmom.copy(), quat.copy(), force, torque, mass, inertia,
             is_sphere, fixed, fixed_rot, fac, 0.1, omega.copy(), 0.0, sim.lo, sim.hi,
             sim.periodic, pstart, poff, ppos.copy(), vel.copy(), angmom.copy(), ref)
-    assert loop_refcounts(_motion.kick_drift_predict, args) == 0
+    assert loop_refcounts(_motion.kick_drift_predict, args)[0] == 0
 
 
 @pytest.mark.slow
@@ -71,7 +58,7 @@ def test_force_passes_hold_no_reference_counts(sim):
     law, nu = int(sim.contact[0]), float(sim.contact[1])
     pair_args = (ppos, prad, pbody, pos, vel, omega, is_sphere, pconst, start, nbr,
                  hist.copy(), fc.copy(), tq.copy(), ov.copy(), box, sim.periodic, 0.0, law)
-    assert loop_refcounts(_forces.pair_forces, pair_args, FASTMATH) == 0
+    assert loop_refcounts(_forces.pair_forces, pair_args, FASTMATH)[0] == 0
     fac = np.zeros((len(mass), _motion.DRAG_COLUMNS))
     motion = (pstart, weight, np.array([0.0, 0.0, -9.81]), force.copy(), torque.copy(),
               vel.copy(), angmom.copy(), quat, inertia, is_sphere, fixed, fixed_rot, fac, 0.1)
@@ -79,4 +66,4 @@ def test_force_passes_hold_no_reference_counts(sim):
                    mur_b, start, rstart, rk, fc, tq, ov, hist, wall_p, wall_n, wall_v, wall_kn,
                    wall_mu, whist.copy(), wf.copy(), wov.copy(), box, sim.periodic, 0.0, pf.copy(),
                    pt.copy(), 0.5 * drag_d, law, nu, motion, True)
-    assert loop_refcounts(_forces.gather, gather_args) == 0
+    assert loop_refcounts(_forces.gather, gather_args)[0] == 0

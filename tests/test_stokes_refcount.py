@@ -7,10 +7,8 @@ compiled afresh here (cached code cannot be inspected) and its loop body read in
 """
 from __future__ import annotations
 
-import re
-
-import numba as nb
 import numpy as np
+from conftest import loop_refcounts
 
 from voxperm.generators import random_sphere_pack
 from voxperm.porespace import flowing_fluid
@@ -22,12 +20,9 @@ def test_divergence_loop_holds_no_reference_counts():
     op = mac_operator(flowing_fluid(random_sphere_pack((16, 16, 16), 6, 0.5, seed=1), 2), "walls", 2)
     u = [np.ones(n) for n in op.n_u]
     expected = op.divergence(u)
-    fresh = nb.njit(parallel=True)(_matfree.divergence_apply.py_func)
-    out = fresh(op._pruns, op._pidp, op._pstride, op._fidp[0], op._fidp[1], op._fidp[2],
-                np.stack(op._fstride), op._coef()[1], u[0], u[1], u[2], np.empty(op.n_p))
+    count, out = loop_refcounts(_matfree.divergence_apply,
+                                (op._pruns, op._pidp, op._pstride, op._fidp[0], op._fidp[1],
+                                 op._fidp[2], np.stack(op._fstride), op._coef()[1], u[0], u[1],
+                                 u[2], np.empty(op.n_p)))
     np.testing.assert_array_equal(out, expected)
-    ir = fresh.inspect_llvm(fresh.signatures[0])
-    bodies = [p.split("\n}\n")[0] for p in re.split(r"\ndefine ", ir)[1:]
-              if "parfor_gufunc" in p[:300] and "__gufunc__" not in p[:100]]
-    assert bodies, "no parallel loop found in the compiled kernel"
-    assert sum(b.count("@NRT_incref") + b.count("@NRT_decref") for b in bodies) == 0
+    assert count == 0

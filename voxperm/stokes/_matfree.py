@@ -145,6 +145,19 @@ def gradient_apply(runs, fshape, pidp, pstride, g, d, p, out, accumulate):
     return out
 
 
+@nb.njit(cache=True, inline="always")
+def _face_flux(s, fid, u, q, step, g):
+    """``s + g (u_below - u_above)`` for the faces at flat positions ``q`` and ``q + step``
+    of a face-number grid ``fid`` (a missing face adds nothing), in that order."""
+    lo = fid[q]
+    hi = fid[q + step]
+    if lo >= 0:
+        s += g * u[lo]
+    if hi >= 0:
+        s -= g * u[hi]
+    return s
+
+
 @nb.njit(parallel=True, cache=True)
 def divergence_apply(pruns, pidp, pstride, fid0, fid1, fid2, fstrides, g3, u0, u1, u2, out):
     """``out = G^T u`` (the continuity rows): per pressure voxel ``sum_d g_d (u_below - u_above)``.
@@ -155,38 +168,18 @@ def divergence_apply(pruns, pidp, pstride, fid0, fid1, fid2, fstrides, g3, u0, u
     position ``v``, the face above at ``v + e_d`` (wrapped through the padding
     when periodic).
     """
-    # the three components written out: choosing an array per component in the loop (and
-    # a row view of fstrides) made numba count references per voxel
+    # one call per component, each with its own arrays: choosing an array per component in
+    # the loop (and a row view of fstrides) made numba count references per voxel
     a0, a1, a2 = fstrides[0, 0], fstrides[0, 1], fstrides[0, 0]
     b0, b1, b2 = fstrides[1, 0], fstrides[1, 1], fstrides[1, 1]
     c0, c1, c2 = fstrides[2, 0], fstrides[2, 1], fstrides[2, 2]
-    g0, g1, g2 = g3[0], g3[1], g3[2]
     for r in nb.prange(pruns.shape[0]):
         i0, i1, s2, length, row0 = pruns[r, 0], pruns[r, 1], pruns[r, 2], pruns[r, 3], pruns[r, 4]
         for t in range(length):
             i2 = s2 + t
-            s = 0.0
-            q = (i0 + 1) * a0 + (i1 + 1) * a1 + (i2 + 1)
-            lo = fid0[q]
-            hi = fid0[q + a2]
-            if lo >= 0:
-                s += g0 * u0[lo]
-            if hi >= 0:
-                s -= g0 * u0[hi]
-            q = (i0 + 1) * b0 + (i1 + 1) * b1 + (i2 + 1)
-            lo = fid1[q]
-            hi = fid1[q + b2]
-            if lo >= 0:
-                s += g1 * u1[lo]
-            if hi >= 0:
-                s -= g1 * u1[hi]
-            q = (i0 + 1) * c0 + (i1 + 1) * c1 + (i2 + 1)
-            lo = fid2[q]
-            hi = fid2[q + c2]
-            if lo >= 0:
-                s += g2 * u2[lo]
-            if hi >= 0:
-                s -= g2 * u2[hi]
+            s = _face_flux(0.0, fid0, u0, (i0 + 1) * a0 + (i1 + 1) * a1 + (i2 + 1), a2, g3[0])
+            s = _face_flux(s, fid1, u1, (i0 + 1) * b0 + (i1 + 1) * b1 + (i2 + 1), b2, g3[1])
+            s = _face_flux(s, fid2, u2, (i0 + 1) * c0 + (i1 + 1) * c1 + (i2 + 1), c2, g3[2])
             out[row0 + t] = s
     return out
 
