@@ -297,8 +297,51 @@ def test_gmres_with_a_bfloat16_basis_keeps_the_arnoldi_relation():
     assert abs(it16 - it32) <= 1 and rel16 <= 1e-6
     assert abs(true16 - rel16) < 4e-7
     assert np.linalg.norm(x16 - x32) / np.linalg.norm(x32) < 1e-4
-    with pytest.raises(ValueError, match="float32 V"):
+    with pytest.raises(ValueError, match="float32 or bfloat16 V"):
         Workspace(K.shape[0], 10, BFLOAT16, v_dtype=np.float64)
+
+
+def test_gmres_with_a_bfloat16_orthonormal_basis_restarts_before_its_estimate_drifts():
+    # Rounding v_0 and each new v_{k+1} to 8 bits leaves K Z y short of the Arnoldi relation
+    # by about 2^-9 of the residual the cycle started from (0.2 % rms: the relative error of
+    # round-to-nearest at 8 bits is uniform within +-2^-8 of half the entries' magnitudes).
+    # A cycle that ran on to 1e-6 would report 1e-6 while the true residual stays near that
+    # floor, 1e-3 (measured below by switching the restart rule off); with cycles ended at a
+    # drop of BFLOAT16_CYCLE_DROP (1e-2) the estimate stays within 2^-9 / 1e-2, 20 %, of the
+    # true residual, and the iterations are those of the float32 basis give or take a few.
+    import voxperm.stokes.krylov as kr
+
+    K = _poisson(12) + sp.diags(np.linspace(0, 3, 12**3))
+    n = K.shape[0]
+    b = np.random.default_rng(4).standard_normal(n)
+    V = VCycle(K.tocsr(), max_coarse=50, dtype=np.float32)
+    buf = np.empty(n, np.float32)
+
+    def matvec(v):                   # float32 products in a buffer of their own, as the lean solver's
+        np.copyto(buf, K @ v)
+        return buf
+
+    def solve(v_dtype):
+        ws = kr.Workspace(n, 40, kr.BFLOAT16, v_dtype=v_dtype)
+        x, it, rel = kr.gmres(matvec, V, b, rtol=1e-6, workspace=ws)
+        return it, rel, np.linalg.norm(b - K @ x) / np.linalg.norm(b), ws
+
+    it32, rel32, true32, _ = solve(np.float32)
+    it16, rel16, true16, ws = solve(kr.BFLOAT16)
+    assert ws.V.dtype == np.uint16 and ws.V.nbytes == 41 * n * 2 and ws.slot.dtype == np.float32
+    assert rel32 <= 1e-6 and rel16 <= 1e-6 and abs(it16 - it32) <= 3
+    assert abs(true16 - rel16) <= 0.2 * rel16 and true16 <= 1.2e-6
+    drop = kr.BFLOAT16_CYCLE_DROP
+    try:
+        kr.BFLOAT16_CYCLE_DROP = 0.0                           # one long cycle: the floor shows
+        _, rel_off, true_off, _ = solve(kr.BFLOAT16)
+    finally:
+        kr.BFLOAT16_CYCLE_DROP = drop
+    assert rel_off <= 1e-6 and true_off > 1e-4
+    with pytest.raises(ValueError, match="float32 products"):
+        kr.gmres(lambda v: K @ v, V, b, workspace=kr.Workspace(n, 5, kr.BFLOAT16, v_dtype=kr.BFLOAT16))
+    with pytest.raises(ValueError, match="needs bfloat16 preconditioned vectors"):
+        kr.Workspace(n, 5, np.float32, v_dtype=kr.BFLOAT16)
 
 
 def test_a_workspace_that_does_not_fit_is_refused():

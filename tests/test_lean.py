@@ -197,16 +197,19 @@ def test_restart_follows_the_budget():
 
 def test_restart_shortens_where_memory_is_short():
     n = 10 ** 6
-    # restart 5 needs (6 x 4 + 5 x 2 + 8 + 4) B x 1.3 = 59.8 MB for a million unknowns (float32
-    # V, bfloat16 Z, the float64 solution, the float32 product); 4, 52.0; 3, 44.2
-    assert lean_workspace(n, n, memory=60_000_000).restart == 5
-    assert lean_workspace(n, n, memory=55_000_000).restart == 4
-    assert lean_workspace(n, n, memory=45_000_000).restart == SHORT_RESTART == 3
+    # restart 5 needs (6 x 2 + 5 x 2 + 8 + 4 + 4) B x 1.3 = 49.4 MB for a million unknowns
+    # (bfloat16 V and Z, the float64 solution, the float32 product and slot); 4, 44.2; 3, 39.0
+    assert lean_workspace(n, n, memory=50_000_000).restart == 5
+    assert lean_workspace(n, n, memory=45_000_000).restart == 4
+    assert lean_workspace(n, n, memory=40_000_000).restart == SHORT_RESTART == 3
     assert lean_workspace(n, n, memory=1).restart == 3           # never below; the caller refuses
     assert lean_workspace(n, n, memory=1, restart=7).restart == 7  # a restart asked for is kept
-    assert not short_of_memory(n, 5, True, 60_000_000) and short_of_memory(n, 5, True, 59_000_000)
-    assert lean_workspace(n, n).Z.dtype == np.uint16            # bfloat16 patterns
+    assert not short_of_memory(n, 5, True, 49_500_000) and short_of_memory(n, 5, True, 49_300_000)
+    ws = lean_workspace(n, n)
+    assert ws.Z.dtype == ws.V.dtype == np.uint16 and ws.slot.dtype == np.float32   # bfloat16 patterns
+    assert ws.V.nbytes + ws.Z.nbytes + ws.slot.nbytes == (6 * 2 + 5 * 2 + 4) * n
     assert lean_workspace(n, n, single=False).Z.dtype == np.float64
+    assert lean_workspace(n, n, single=False).slot is None
 
 
 def test_bad_solver_name():

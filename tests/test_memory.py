@@ -85,10 +85,10 @@ def test_info_reports_the_estimate(tmp_path, capsys):
 
 
 def test_lean_model_and_solver_choice_in_the_cli(tmp_path, capsys):
-    # the lean model from the same counts: 220 MB + 93 B/unknown + 25 B/voxel
+    # the lean model from the same counts: 220 MB + 85 B/unknown + 25 B/voxel
     est = estimate_memory(np.ones((20, 20, 20), bool), axis=2)
     lean = est.with_solver("lean")
-    assert lean.bytes == int(2.2e8 + 93 * est.dofs + 25 * 8000) and lean.dofs == est.dofs
+    assert lean.bytes == int(2.2e8 + 85 * est.dofs + 25 * 8000) and lean.dofs == est.dofs
     assert estimate_memory(np.ones((20, 20, 20), bool), axis=2, solver="lean").bytes == lean.bytes
     out = tmp_path / "info.json"
     assert main(["info", SAMPLE, "--json", str(out)]) == 0

@@ -301,6 +301,33 @@ def basis_dot(V, k, w, h):
     return h
 
 
+@nb.njit(parallel=True, cache=True)
+def basis_dot_bfloat16(V, k, w, h):
+    """``h[:k] = V[:k] @ w`` summed in double for a bfloat16 basis ``V`` (uint16 patterns,
+    the values :func:`bfloat16_store` left in the vectors it rounded)."""
+    n = w.shape[0]
+    nch = (n + _CHUNK - 1) // _CHUNK
+    part = np.zeros((nch, k))
+    for c in nb.prange(nch):
+        lo = c * _CHUNK
+        hi = min(n, lo + _CHUNK)
+        buf = np.empty(hi - lo, np.uint32)
+        val = buf.view(np.float32)
+        for j in range(k):
+            for i in range(lo, hi):
+                buf[i - lo] = np.uint32(V[j, i]) << np.uint32(16)
+            s = 0.0
+            for i in range(lo, hi):
+                s += val[i - lo] * w[i]
+            part[c, j] = s
+    for j in range(k):
+        s = 0.0
+        for c in range(nch):
+            s += part[c, j]
+        h[j] = s
+    return h
+
+
 def basis_subtract(V, k, h, w):
     """``w -= h[:k] @ V[:k]`` in double for a float32 basis ``V`` (the same
     arithmetic as adding ``-h``: negation is exact)."""

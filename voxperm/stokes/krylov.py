@@ -65,6 +65,7 @@ from ._kernels import (
     basis_combine,
     basis_combine_bfloat16,
     basis_dot,
+    basis_dot_bfloat16,
     basis_subtract,
     bfloat16_store,
     norm2,
@@ -86,10 +87,19 @@ converges early, what is mapped and never used is peak memory: 1.3 GB more for a
 ``KRYLOV_MEMORY_BYTES``, covers Berea's basis and bounds that waste; GMRES maps
 the rest as it reaches it."""
 
-__all__ = ["Workspace", "SparseVector", "gmres", "BFLOAT16"]
+__all__ = ["Workspace", "SparseVector", "gmres", "BFLOAT16", "BFLOAT16_CYCLE_DROP"]
 
 BFLOAT16 = "bfloat16"
-"""``z_dtype`` of a :class:`Workspace` whose preconditioned vectors are kept in bfloat16."""
+"""``z_dtype`` (and ``v_dtype``) of a :class:`Workspace` whose preconditioned vectors (and
+orthonormal basis) are kept in bfloat16."""
+
+BFLOAT16_CYCLE_DROP = 1e-2
+"""With a bfloat16 orthonormal basis a GMRES cycle ends once its residual estimate has
+fallen by this factor from the true residual it started from.  Rounding ``v_0`` and each
+new ``v_{k+1}`` to 8 bits leaves ``K Z y`` short of the Arnoldi relation by about 2^-9 of
+that starting residual (1.6e-3 measured: a Poisson problem whose single cycle reduced the
+estimate to 1.6e-7 had a true residual of 1.6e-3), so past this drop the estimate would no
+longer follow the true residual; the next cycle starts from the true one."""
 
 
 class SparseVector:
@@ -216,10 +226,12 @@ class Workspace:
         ``v_dtype``, ``Z`` (flexible GMRES) ``restart`` vectors of ``z_dtype``.
     z_dtype : numpy dtype or 'bfloat16', optional
         Type of the stored preconditioned vectors; None: no ``Z``.  ``'bfloat16'``
-        (with a float32 ``V`` only) keeps them as bfloat16 patterns in uint16 (see the
-        module docstring).
-    v_dtype : numpy dtype
-        Type of the orthonormal basis.  float32 only with ``z_dtype`` (see the
+        (with a float32 or bfloat16 ``V`` only) keeps them as bfloat16 patterns in uint16
+        (see the module docstring).
+    v_dtype : numpy dtype or 'bfloat16'
+        Type of the orthonormal basis.  float32 only with ``z_dtype``; ``'bfloat16'``
+        only with a bfloat16 ``z_dtype``, and then the workspace holds one float32
+        vector more (``slot``, where each preconditioned vector is formed; see the
         module docstring).
 
     Notes
@@ -234,11 +246,17 @@ class Workspace:
     def __init__(self, n, restart, z_dtype=None, v_dtype=np.float64):
         self.n, self.restart = int(n), int(restart)
         self.bfloat16 = isinstance(z_dtype, str) and z_dtype == BFLOAT16
-        if self.bfloat16 and np.dtype(v_dtype) != np.float32:
-            raise InputError("a bfloat16 GMRES basis needs a float32 V (v_dtype)")
+        self.v_bfloat16 = isinstance(v_dtype, str) and v_dtype == BFLOAT16
+        if self.v_bfloat16 and not self.bfloat16:
+            raise InputError("a bfloat16 orthonormal basis (v_dtype) needs bfloat16 "
+                             "preconditioned vectors (z_dtype='bfloat16')")
+        if self.bfloat16 and not self.v_bfloat16 and np.dtype(v_dtype) != np.float32:
+            raise InputError("a bfloat16 GMRES basis needs a float32 or bfloat16 V (v_dtype)")
         self.z_dtype = None if z_dtype is None else np.dtype(np.uint16 if self.bfloat16 else z_dtype)
-        self.V = np.empty((self.restart + 1, self.n), dtype=v_dtype)
+        self.V = np.empty((self.restart + 1, self.n), dtype=np.uint16 if self.v_bfloat16 else v_dtype)
         self.Z = None if z_dtype is None else np.empty((self.restart, self.n), dtype=self.z_dtype)
+        # a bfloat16 V has no float32 slot V[k + 1] to form z_k in: this vector is it
+        self.slot = np.empty(self.n, np.float32) if self.v_bfloat16 else None
         self.tmp = None     # the double basis's projection buffer, made on first use
 
     @property
@@ -265,7 +283,7 @@ class Workspace:
 
     def map_pages(self, stop: threading.Event | None = None, piece: int = 1 << 25,
                   steps: int | None = None):
-        """Map the basis's memory pages, in the order GMRES fills them (``V[0], Z[0], V[1]``...).
+        """Map the basis's memory pages, in the order GMRES fills them (``slot``, ``V[0], Z[0], V[1]``...).
 
         Writes a zero into every page (the values are overwritten before they
         are read), ``piece`` bytes at a time without the GIL, and returns as
@@ -283,15 +301,15 @@ class Workspace:
         """
         rows = [A for A in (self.V, self.Z) if A is not None]
         last = self.restart + 1 if steps is None else min(self.restart + 1, int(steps))
+        pieces = [] if self.slot is None else [self.slot]
         for k in range(last):
-            for A in rows:
-                if k >= A.shape[0]:
-                    continue
-                flat = A[k].view(np.uint8)
-                for lo in range(0, flat.size, piece):
-                    if stop is not None and stop.is_set():
-                        return
-                    touch_pages(flat, lo, min(flat.size, lo + piece), PAGE_BYTES)
+            pieces += [A[k] for A in rows if k < A.shape[0]]
+        for vec in pieces:
+            flat = vec.view(np.uint8)
+            for lo in range(0, flat.size, piece):
+                if stop is not None and stop.is_set():
+                    return
+                touch_pages(flat, lo, min(flat.size, lo + piece), PAGE_BYTES)
 
     @contextmanager
     def mapping_pages(self, max_bytes: int = MAP_AHEAD_BYTES):
@@ -327,7 +345,12 @@ def _projector(ws):
     double basis (one work vector, made once: temporaries would cost page faults every
     iteration), numba kernels summing in double for a float32 one."""
     V = ws.V
-    if V.dtype == np.float64:
+    if ws.v_bfloat16:
+        def project(k, w):
+            h = basis_dot_bfloat16(V, k, w, np.empty(k))
+            basis_combine_bfloat16(V, k, -h, w)
+            return h
+    elif V.dtype == np.float64:
         if ws.tmp is None:
             ws.tmp = np.empty(ws.n)
         tmp = ws.tmp
@@ -344,16 +367,32 @@ def _projector(ws):
     return project
 
 
-def _step_product(matvec, precond, ws, k, precond_out):
+def _store_basis(ws, k, w, s, divide):
+    """``V[k] = w / s`` (``divide``) or ``w * s``, written in parallel (that maps the basis's
+    pages as it grows); returns ``v_k`` for the next preconditioner application.  A bfloat16
+    ``V`` gets the rounded patterns, and ``w`` (float32: the product's own buffer, which
+    nothing reads until the next product) is normalised and rounded in place and returned."""
+    if not ws.v_bfloat16:
+        return scaled_copy(w, s, ws.V[k], divide)
+    if w.dtype != np.float32 or not w.flags.c_contiguous:
+        raise InputError("a bfloat16 GMRES basis needs float32 products (the matvec's own buffer)")
+    scaled_copy(w, s, w, divide)
+    bfloat16_store(w.view(np.uint32), ws.V[k])
+    return w
+
+
+def _step_product(matvec, precond, ws, k, precond_out, vk):
     """``K z_k`` with ``z_k = M^-1 v_k``, the vector the Arnoldi step orthogonalises; flexible
     GMRES keeps ``z_k`` in ``Z[k]`` (rounded to its type first, and the product taken with
-    the rounded vector, so ``K Z = V H`` holds)."""
+    the rounded vector, so ``K Z = V H`` holds).  ``vk``: ``v_k`` in float32 where ``V`` is
+    bfloat16 (the normalised vector, rounded as stored), else ``V[k]``."""
     V, Z = ws.V, ws.Z
     if Z is None:
-        return matvec(precond(V[k]))
-    # bfloat16: z is formed in the free slot V[k + 1] (float32), rounded there and kept in Z[k]
-    slot = V[k + 1] if ws.bfloat16 else Z[k]
-    z = precond(V[k], slot) if precond_out else precond(V[k])
+        return matvec(precond(vk))
+    # bfloat16: z is formed in a float32 slot (the free V[k + 1], or the workspace's own
+    # beside a bfloat16 V), rounded there and kept in Z[k]
+    slot = (ws.slot if ws.v_bfloat16 else V[k + 1]) if ws.bfloat16 else Z[k]
+    z = precond(vk, slot) if precond_out else precond(vk)
     if z is not slot:
         scaled_copy(z, 1.0, slot, False)
     if ws.bfloat16:
@@ -435,6 +474,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
     if V.dtype != np.float64 and Z is None:
         raise InputError("a single-precision GMRES basis needs the flexible form (z_dtype)")
     project = _projector(ws)
+    drop = BFLOAT16_CYCLE_DROP if ws.v_bfloat16 else 0.0
     it = 0
     rel = np.inf
     stop = False
@@ -444,14 +484,14 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
         rel = beta / bnorm
         if rel <= rtol:
             break
-        scaled_copy(r, beta, V[0], True)   # the basis is written in parallel (page mapping)
+        vk = _store_basis(ws, 0, r, beta, True)
         H = np.zeros((m + 1, m))
         cs, sn = np.zeros(m), np.zeros(m)
         g = np.zeros(m + 1)
         g[0] = beta
         k = 0
         for k in range(m):
-            w = _step_product(matvec, precond, ws, k, precond_out)
+            w = _step_product(matvec, precond, ws, k, precond_out, vk)
             wn = norm2(w)
             h = project(k + 1, w)
             hn = norm2(w)
@@ -461,7 +501,7 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
             H[:k + 1, k] = h
             H[k + 1, k] = hn
             if hn > 0:
-                scaled_copy(w, 1.0 / hn, V[k + 1], False)
+                vk = _store_basis(ws, k + 1, w, 1.0 / hn, False)
             for i in range(k):  # apply previous Givens rotations
                 t = cs[i] * H[i, k] + sn[i] * H[i + 1, k]
                 H[i + 1, k] = -sn[i] * H[i, k] + cs[i] * H[i + 1, k]
@@ -478,6 +518,8 @@ def gmres(matvec, precond, b, x0=None, rtol=1e-6, restart=40, maxiter=2000, call
                 stop = True
             if stop or rel <= rtol or it >= maxiter or hn == 0:
                 break
+            if drop and abs(g[k + 1]) <= drop * beta:
+                break       # a bfloat16 V: restart from the true residual (BFLOAT16_CYCLE_DROP)
         kk = k + 1
         y = np.linalg.solve(np.triu(H[:kk, :kk]), g[:kk])
         if Z is None:

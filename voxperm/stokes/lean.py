@@ -36,8 +36,8 @@ __all__ = ["LeanPreconditioner", "KRYLOV_BYTES_PER_VOXEL", "LEAN_STALL_WINDOW", 
 
 KRYLOV_BYTES_PER_VOXEL = 32
 """Memory budget of the FGMRES basis, bytes per voxel of the image, counted at 8 B a step
-and unknown in single precision (float32 ``V`` and ``Z``): the bfloat16 ``Z`` then holds a
-quarter less at the same restart."""
+and unknown in single precision (float32 ``V`` and ``Z``): the bfloat16 ``V`` and ``Z`` then
+hold half of it at the same restart."""
 
 MIN_RESTART, MAX_RESTART = 5, 40
 SHORT_RESTART = 3
@@ -55,8 +55,8 @@ def restart_for(dofs: int, voxels: int, single: bool = True,
     """FGMRES restart whose basis fits ``budget`` bytes per voxel.
 
     Each step keeps one orthonormal vector and one preconditioned vector (float64 below
-    ``rtol`` 1e-6, 16 B an unknown; float32 and bfloat16 above, 6 B, counted as 8 so the
-    restarts are those of a float32 basis and the bfloat16 one holds a quarter less).
+    ``rtol`` 1e-6, 16 B an unknown; bfloat16 above, 4 B, counted as 8 so the restarts are
+    those of a float32 basis and the bfloat16 one holds half of it).
 
     Parameters
     ----------
@@ -89,8 +89,9 @@ def short_of_memory(dofs: int, restart: int, single: bool, memory: int) -> bool:
     """Whether the rest of a lean solve, at ``restart``, needs more than ``memory`` bytes.
 
     What the solve allocates once the preconditioner is built: the basis (``restart + 1``
-    orthonormal vectors, float32 or float64, and ``restart`` preconditioned ones, bfloat16
-    or float64), the solution (float64) and the product (float32 with a float32 basis), with
+    orthonormal vectors and ``restart`` preconditioned ones, bfloat16 or float64), the
+    solution (float64), the product and, with a bfloat16 basis, the float32 slot each
+    preconditioned vector is formed in, with
     30 % on top for the K-cycles' coarse-level work vectors and what the allocator keeps of
     them (a 128^3 pack's solve phase: 218 MB against 168 MB of those vectors, measured).
 
@@ -106,8 +107,8 @@ def short_of_memory(dofs: int, restart: int, single: bool, memory: int) -> bool:
     -------
     bool
     """
-    item, zitem = (4, 2) if single else (8, 8)
-    need = ((restart + 1) * item + restart * zitem + 8 + item) * dofs * 1.3
+    item, work = (2, 4 + 4) if single else (8, 8)
+    need = ((restart + 1) * item + restart * item + 8 + work) * dofs * 1.3
     return need > memory
 
 
@@ -136,7 +137,7 @@ def lean_workspace(dofs: int, voxels: int, single: bool = True, restart: int | N
     if restart is None and memory is not None:
         while m > SHORT_RESTART and short_of_memory(dofs, m, single, memory):
             m -= 1
-    return Workspace(dofs, m, z_dtype=BFLOAT16 if single else dt, v_dtype=dt)
+    return Workspace(dofs, m, z_dtype=BFLOAT16 if single else dt, v_dtype=BFLOAT16 if single else dt)
 
 
 class LeanPreconditioner:

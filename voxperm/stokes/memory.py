@@ -31,7 +31,7 @@ from .mac import face_sides, pressure_unknowns
 __all__ = ["MemoryEstimate", "estimate_memory", "available_memory", "check_memory", "parse_size",
            "memory_limit", "COEFFICIENTS"]
 
-COEFFICIENTS = {"assembled": (2.2e8, 1010.0, 0.0), "lean": (2.2e8, 93.0, 25.0)}
+COEFFICIENTS = {"assembled": (2.2e8, 1010.0, 0.0), "lean": (2.2e8, 85.0, 25.0)}
 """Peak resident memory of a serial solve (``permeability``, walls or periodic,
 one axis) as ``base + per_dof * dofs + per_voxel * voxels`` bytes, by solver.
 
@@ -49,18 +49,18 @@ fit gave 95 bytes per unknown and 25 per voxel above 220 MB with a float32 basis
 model took 105 and 25 (2-9 % above the measured peaks; the 512^3 pack: 23.7 GB estimated,
 21.8 GB measured).  The bfloat16 preconditioned vectors and LSC's work vectors kept in the
 output lowered the peaks by 9.7-12.6 B per unknown (the 128^3 and 256^3 packs, Berea,
-FiberForm, both codes in one run), so the model takes 93 and 25: 9-14 % above those peaks
-(``benchmarks/solve_lean.py``).  Per unknown: the FGMRES basis (6 float32 and 5 bfloat16
-vectors at the restart of 5), the solution and product vectors, the multigrid hierarchies
-and diagonals; per voxel: the padded int32 number grids of the matrix-free operator and
+FiberForm, both codes in one run), and the bfloat16 orthonormal basis (with one float32
+slot) by 7.3-10.3 B more (the same images), so the model takes 85 and 25: 7-12 % above
+those peaks (``benchmarks/solve_lean.py``).  Per unknown: the FGMRES basis (11 bfloat16
+vectors at the restart of 5, and the float32 slot), the solution and product vectors, the
+multigrid hierarchies and diagonals; per voxel: the padded int32 number grids of the matrix-free operator and
 the image."""
 
 
-SHORT_RESTART_SAVING = (MIN_RESTART - SHORT_RESTART) * (4.0 + 2.0)
+SHORT_RESTART_SAVING = (MIN_RESTART - SHORT_RESTART) * (2.0 + 2.0)
 """Bytes per unknown a lean solve saves where it shortens its FGMRES restart from
 ``MIN_RESTART`` (5) to ``SHORT_RESTART`` (3) because memory is short
-(:func:`voxperm.stokes.lean.lean_workspace`): a float32 and a bfloat16 basis vector a step
-(12 B)."""
+(:func:`voxperm.stokes.lean.lean_workspace`): two bfloat16 basis vectors a step (8 B)."""
 
 
 @dataclass

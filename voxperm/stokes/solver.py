@@ -140,15 +140,18 @@ def _products(P, ws, n):
     """``matvec`` and ``precond`` for GMRES, writing into work vectors of their own (no
     allocation per iteration, see :mod:`voxperm.stokes.krylov`).
 
-    A preconditioner that takes float32 vectors (``accepts_single``) with a float32 basis
-    writes straight into the stored preconditioned vector, and the products are float32
+    A preconditioner that takes float32 vectors (``accepts_single``) with a float32 (or
+    bfloat16) basis writes straight into the stored preconditioned vector, and the products are float32
     too: each entry is summed in double and rounded once (6e-8 relative), so the residual
     is known to 6e-8 of ``||b||``, a sixteenth of the loosest tolerance that uses a
     float32 basis (1e-6).  That keeps two float64 vectors (12 B per unknown) out of the
     solve's peak.  The assembled preconditioner works on float64 copies of a float32
     basis vector."""
     single_in = getattr(P, "accepts_single", False)
-    lean32 = single_in and ws.V.dtype == np.float32 and ws.z_work_dtype == np.float32
+    if ws.v_bfloat16 and not single_in:
+        raise InputError("a bfloat16 GMRES basis needs a preconditioner that takes float32 "
+                         "vectors (the lean solver's)")
+    lean32 = single_in and ws.V.dtype in (np.float32, np.uint16) and ws.z_work_dtype == np.float32
     kbuf = np.empty(n, np.float32 if lean32 else np.float64)
     zdt = ws.z_work_dtype if (single_in and ws.Z is not None) else np.float64
     vbuf = np.empty(n) if (ws.V.dtype != np.float64 and not single_in) else None
