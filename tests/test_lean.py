@@ -189,7 +189,8 @@ def test_preconditioner_memory_is_small():
 
 
 def test_restart_follows_the_budget():
-    assert restart_for(10 ** 6, 10 ** 6) == 5               # 32 B/voxel, 8 B per step: the floor
+    assert restart_for(10 ** 6, 10 ** 6) == 3               # 32 B/voxel, 8 B per step: the floor
+    assert restart_for(10 ** 6, 2 * 10 ** 6) == 7
     assert restart_for(10 ** 5, 10 ** 6) == 39
     assert restart_for(10 ** 4, 10 ** 6) == 40
     assert restart_for(10 ** 5, 10 ** 6, single=False) == 19
@@ -197,15 +198,18 @@ def test_restart_follows_the_budget():
 
 def test_restart_shortens_where_memory_is_short():
     n = 10 ** 6
-    # restart 5 needs (6 x 2 + 5 x 2 + 8 + 4 + 4) B x 1.3 = 49.4 MB for a million unknowns
-    # (bfloat16 V and Z, the float64 solution, the float32 product and slot); 4, 44.2; 3, 39.0
-    assert lean_workspace(n, n, memory=50_000_000).restart == 5
-    assert lean_workspace(n, n, memory=45_000_000).restart == 4
-    assert lean_workspace(n, n, memory=40_000_000).restart == SHORT_RESTART == 3
-    assert lean_workspace(n, n, memory=1).restart == 3           # never below; the caller refuses
-    assert lean_workspace(n, n, memory=1, restart=7).restart == 7  # a restart asked for is kept
+    # a million unknowns in two million voxels: the budget allows restart 7; 5 needs
+    # (6 x 2 + 5 x 2 + 8 + 4 + 4) B x 1.3 = 49.4 MB (bfloat16 V and Z, the float64 solution,
+    # the float32 product and slot); 4, 44.2; 3, 39.0
+    assert lean_workspace(n, 2 * n).restart == 7
+    assert lean_workspace(n, 2 * n, memory=50_000_000).restart == 5
+    assert lean_workspace(n, 2 * n, memory=45_000_000).restart == 4
+    assert lean_workspace(n, 2 * n, memory=40_000_000).restart == SHORT_RESTART == 3
+    assert lean_workspace(n, 2 * n, memory=1).restart == 3          # never below; the caller refuses
+    assert lean_workspace(n, 2 * n, memory=1, restart=9).restart == 9  # a restart asked for is kept
     assert not short_of_memory(n, 5, True, 49_500_000) and short_of_memory(n, 5, True, 49_300_000)
-    ws = lean_workspace(n, n)
+    ws = lean_workspace(n, 3 * n // 2)
+    assert ws.restart == 5
     assert ws.Z.dtype == ws.V.dtype == np.uint16 and ws.slot.dtype == np.float32   # bfloat16 patterns
     assert ws.V.nbytes + ws.Z.nbytes + ws.slot.nbytes == (6 * 2 + 5 * 2 + 4) * n
     assert lean_workspace(n, n, single=False).Z.dtype == np.float64

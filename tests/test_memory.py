@@ -8,7 +8,8 @@ from voxperm.cli import main
 from voxperm.errors import InputError
 from voxperm.porespace import flowing_fluid, percolating_fluid_periodic
 from voxperm.stokes.mac import assemble
-from voxperm.stokes.memory import (SHORT_RESTART_SAVING, COEFFICIENTS, available_memory, check_memory,
+from voxperm.stokes.lean import SHORT_RESTART, restart_for
+from voxperm.stokes.memory import (LEAN_BYTES_PER_STEP, COEFFICIENTS, available_memory, check_memory,
                                    estimate_memory, memory_limit, parse_size)
 
 SAMPLE = "data/sample_spheres.h5"
@@ -62,13 +63,21 @@ def test_check_memory_refuses_with_the_estimate():
 
 
 def test_lean_estimate_allows_the_shorter_restart():
-    est = estimate_memory(np.ones((10, 10, 10), bool), axis=0, solver="lean")
-    assert est.min_bytes == int(est.bytes - SHORT_RESTART_SAVING * est.dofs) < est.bytes
+    # a tight image (a straight 1 x 1 tube in 10^3 voxels: 21 unknowns) gets the longest
+    # restart, 40; the low figure is the model at the short one, 3: 37 steps of two
+    # bfloat16 vectors (4 B an unknown) less
+    tube = np.zeros((10, 10, 10), bool)
+    tube[:, 5, 5] = True
+    est = estimate_memory(tube, axis=0, solver="lean")
+    assert restart_for(est.dofs, est.voxels) == 40
+    assert est.min_bytes == est.bytes - int(LEAN_BYTES_PER_STEP * (40 - SHORT_RESTART) * est.dofs)
+    cube = estimate_memory(np.ones((10, 10, 10), bool), axis=0, solver="lean")
+    assert cube.min_bytes == cube.bytes              # an open cube: restart 3 already
+    assert estimate_memory(np.ones((10, 10, 10), bool), axis=0).min_bytes == cube.with_solver("assembled").bytes
     assert "with a shorter Krylov restart" in est.describe()
     check_memory(est, est.min_bytes)                 # fits once the restart is shortened
     with pytest.raises(InputError, match="needs about"):
         check_memory(est, est.min_bytes - 1)
-    assert estimate_memory(np.ones((10, 10, 10), bool), axis=0).min_bytes == est.with_solver("assembled").bytes
 
 
 def test_solve_refuses_an_image_above_the_limit(capsys):
@@ -85,10 +94,11 @@ def test_info_reports_the_estimate(tmp_path, capsys):
 
 
 def test_lean_model_and_solver_choice_in_the_cli(tmp_path, capsys):
-    # the lean model from the same counts: 220 MB + 85 B/unknown + 25 B/voxel
+    # the lean model from the same counts: 220 MB + 85 B/unknown + 25 B/voxel at restart 5,
+    # 4 B/unknown less a step: an open cube (3.95 unknowns a voxel) gets restart 3
     est = estimate_memory(np.ones((20, 20, 20), bool), axis=2)
     lean = est.with_solver("lean")
-    assert lean.bytes == int(2.2e8 + 85 * est.dofs + 25 * 8000) and lean.dofs == est.dofs
+    assert lean.bytes == int(2.2e8 + (85 - 2 * 4) * est.dofs + 25 * 8000) and lean.dofs == est.dofs
     assert estimate_memory(np.ones((20, 20, 20), bool), axis=2, solver="lean").bytes == lean.bytes
     out = tmp_path / "info.json"
     assert main(["info", SAMPLE, "--json", str(out)]) == 0

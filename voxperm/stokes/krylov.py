@@ -45,6 +45,16 @@ rounding perturbs the preconditioner, by at most 2^-8 of each entry, far inside 
 single-precision K-cycle is.  Ten bytes per unknown less at a restart of 5, and no
 vector more (see docs/performance.md for iterations and peaks).
 
+With ``v_dtype='bfloat16'`` as well the orthonormal basis is kept in bfloat16 too, and the
+workspace holds one float32 vector (``slot``) where each ``z_k`` is formed.  The Gram-Schmidt
+sums read the stored (rounded) vectors; the new vector is normalised in the product's own
+float32 buffer, rounded there and stored, and that buffer is the next preconditioner input
+(so ``precond`` must not call ``matvec``).  Rounding ``v_{k+1}`` leaves ``K Z = V H`` short by
+about 2^-9 of the residual the cycle started from, so a cycle ends once its estimate has
+fallen by ``BFLOAT16_CYCLE_DROP`` and the next starts from the true residual.  Against a
+float32 ``V`` at a restart of 5: 8 B per unknown less (the 256^3 pack 2314 against 2501 MB,
+Berea 200^3 794 against 824-838 MB), the same iterations give or take one.
+
 The basis is written by a parallel kernel (:func:`voxperm.stokes._kernels.scaled_copy`):
 its pages are mapped as it grows, and on the reference VM fresh pages mapped by two
 threads cost 1.5-2.1 s per GB against 3.7-4.0 s with one.  The update ``x += Z y`` is one

@@ -39,11 +39,15 @@ KRYLOV_BYTES_PER_VOXEL = 32
 and unknown in single precision (float32 ``V`` and ``Z``): the bfloat16 ``V`` and ``Z`` then
 hold half of it at the same restart."""
 
-MIN_RESTART, MAX_RESTART = 5, 40
+MIN_RESTART, MAX_RESTART = 3, 40
+"""The range of the restart :func:`restart_for` chooses.  At 3 against 5 (bfloat16 basis,
+fresh processes in one run, along z) the 256^3 pack held 2131 against 2317 MB with 23
+against 22 iterations, the 128^3 pack 447 against 469 MB (23 against 22), Berea 200^3
+778 against 793 MB (30 against 28); the budget gives dense packs 3 and Berea 4."""
 SHORT_RESTART = 3
-"""The shortest restart a lean solve takes where the machine's memory is short: against
-restart 5 it holds 8-9 % less peak memory for 0-10 % more time (Berea 200^3 and a 128^3
-pack, docs/performance.md), so it is used only where restart 5 would not fit."""
+"""The shortest restart a lean solve takes where the machine's memory is short
+(:func:`lean_workspace`): images whose budget allows a longer one are shortened, down to
+this, until the rest of the solve fits."""
 
 LEAN_STALL_WINDOW = 100
 """A lean solve whose residual falls by less than 10 % over this many iterations has
@@ -72,12 +76,12 @@ def restart_for(dofs: int, voxels: int, single: bool = True,
     Returns
     -------
     int
-        Between ``MIN_RESTART`` (5) and ``MAX_RESTART`` (40).
+        Between ``MIN_RESTART`` (3) and ``MAX_RESTART`` (40).
 
     Examples
     --------
     >>> restart_for(730_000, 1_000_000)
-    5
+    4
     >>> restart_for(50_000, 1_000_000)
     40
     """
@@ -175,10 +179,10 @@ class LeanPreconditioner:
             del diag
         self.lap, self._lcoef = None, ()
         if schur != "identity" and self.n_p:
-            coef = op.laplacian_coefficients(self.dinv, np.float64)
-            csr = op.laplacian_matrix(coef)          # for level 1 only, then dropped
-            self._lcoef = tuple(a.astype(DTYPE) for a in coef)
-            del coef
+            # single-precision coefficients (each rounded once from its double sum) and a
+            # single-precision CSR for level 1 only, then dropped
+            self._lcoef = op.laplacian_coefficients(self.dinv, DTYPE)
+            csr = op.laplacian_matrix(self._lcoef, DTYPE)
             block, bshape = op.blocks(None)
             self.lap = AggregationMG(lambda x, out: op.laplacian_compact(self._lcoef, x, out),
                                      (1.0 / self._lcoef[1]).astype(DTYPE), csr, block, bshape, self._work)
@@ -192,7 +196,7 @@ class LeanPreconditioner:
 
     def _mg_velocity(self, d, diag):
         op = self.op
-        csr = op.viscous_matrix(d, diag)
+        csr = op.viscous_matrix(d, diag, DTYPE)
         block, bshape = op.blocks(d)
         return AggregationMG(lambda x, out: op.viscous(d, x, out), self.dinv[d], csr, block, bshape,
                              self._work)

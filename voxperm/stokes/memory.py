@@ -25,11 +25,11 @@ import numpy as np
 
 from ..errors import InputError
 from ..porespace import AXES, axis_indices, flowing_fluid, percolating_fluid_periodic
-from .lean import MIN_RESTART, SHORT_RESTART
+from .lean import SHORT_RESTART, restart_for
 from .mac import face_sides, pressure_unknowns
 
 __all__ = ["MemoryEstimate", "estimate_memory", "available_memory", "check_memory", "parse_size",
-           "memory_limit", "COEFFICIENTS"]
+           "memory_limit", "COEFFICIENTS", "LEAN_MODEL_RESTART", "LEAN_BYTES_PER_STEP"]
 
 COEFFICIENTS = {"assembled": (2.2e8, 1010.0, 0.0), "lean": (2.2e8, 85.0, 25.0)}
 """Peak resident memory of a serial solve (``permeability``, walls or periodic,
@@ -50,17 +50,23 @@ model took 105 and 25 (2-9 % above the measured peaks; the 512^3 pack: 23.7 GB e
 21.8 GB measured).  The bfloat16 preconditioned vectors and LSC's work vectors kept in the
 output lowered the peaks by 9.7-12.6 B per unknown (the 128^3 and 256^3 packs, Berea,
 FiberForm, both codes in one run), and the bfloat16 orthonormal basis (with one float32
-slot) by 7.3-10.3 B more (the same images), so the model takes 85 and 25: 7-12 % above
-those peaks (``benchmarks/solve_lean.py``).  Per unknown: the FGMRES basis (11 bfloat16
+slot) by 7.3-10.3 B more (the same images), so the model takes 85 and 25 at the restart
+of 5 (7-12 % above those peaks; ``benchmarks/solve_lean.py``), and 4 B per unknown less or
+more per step of the restart the solve takes (``LEAN_BYTES_PER_STEP``).  Per unknown: the FGMRES basis (11 bfloat16
 vectors at the restart of 5, and the float32 slot), the solution and product vectors, the
 multigrid hierarchies and diagonals; per voxel: the padded int32 number grids of the matrix-free operator and
 the image."""
 
 
-SHORT_RESTART_SAVING = (MIN_RESTART - SHORT_RESTART) * (2.0 + 2.0)
-"""Bytes per unknown a lean solve saves where it shortens its FGMRES restart from
-``MIN_RESTART`` (5) to ``SHORT_RESTART`` (3) because memory is short
-(:func:`voxperm.stokes.lean.lean_workspace`): two bfloat16 basis vectors a step (8 B)."""
+LEAN_MODEL_RESTART = 5
+"""The FGMRES restart the lean row of ``COEFFICIENTS`` was measured at."""
+
+LEAN_BYTES_PER_STEP = 2.0 + 2.0
+"""Bytes per unknown of each FGMRES step of a lean solve (a bfloat16 orthonormal and a
+bfloat16 preconditioned vector): the lean model adds or takes this per step of the restart
+:func:`voxperm.stokes.lean.restart_for` chooses, against ``LEAN_MODEL_RESTART``, and its
+low figure (``min_bytes``) is the model at ``SHORT_RESTART``, the restart a solve shortens
+to where memory is short (:func:`voxperm.stokes.lean.lean_workspace`)."""
 
 
 @dataclass
@@ -81,7 +87,7 @@ class MemoryEstimate:
         The solver the model is of.
     min_bytes : int
         The least the solve can do with: the lean solver shortens its Krylov restart
-        where memory is short (``SHORT_RESTART_SAVING``); the others, ``bytes``.
+        where memory is short (``LEAN_BYTES_PER_STEP``); the others, ``bytes``.
     """
 
     bytes: int
@@ -178,14 +184,17 @@ def estimate_memory(pore: np.ndarray, axis="z", bc: str = "walls", solver: str =
 
 def _estimate(solver, dofs, voxels, axis) -> MemoryEstimate:
     full = _model(solver, dofs, voxels)
-    low = int(full - SHORT_RESTART_SAVING * dofs) if solver == "lean" else full
-    return MemoryEstimate(bytes=full, dofs=dofs, voxels=voxels, axis=axis, solver=solver, min_bytes=low)
+    low = _model(solver, dofs, voxels, SHORT_RESTART) if solver == "lean" else full
+    return MemoryEstimate(bytes=full, dofs=dofs, voxels=voxels, axis=axis, solver=solver, min_bytes=min(low, full))
 
 
-def _model(solver, dofs, voxels) -> int:
+def _model(solver, dofs, voxels, restart=None) -> int:
     if solver not in COEFFICIENTS:
         raise InputError(f"no memory model for solver {solver!r}: use one of {sorted(COEFFICIENTS)}")
     base, per_dof, per_voxel = COEFFICIENTS[solver]
+    if solver == "lean":
+        m = restart_for(dofs, voxels) if restart is None else restart
+        per_dof += LEAN_BYTES_PER_STEP * (m - LEAN_MODEL_RESTART)
     return int(base + per_dof * dofs + per_voxel * voxels)
 
 

@@ -153,8 +153,8 @@ class _Direct:
 def _direct(ip, ix, dv):
     import scipy.sparse as sp
 
-    n = ip.size - 1
-    return _Direct(sp.csr_matrix((dv, ix, ip), shape=(n, n)))
+    n = ip.size - 1       # factorised in double whatever the level's values are held in
+    return _Direct(sp.csr_matrix((np.asarray(dv, np.float64), ix, ip), shape=(n, n)))
 
 
 class AggregationMG:

@@ -307,7 +307,7 @@ class MacOperator:
         return out
 
     # ------------------------------------------------------------ what the multigrid needs
-    def viscous_matrix(self, d: int, diagonal: np.ndarray | None = None) -> tuple:
+    def viscous_matrix(self, d: int, diagonal: np.ndarray | None = None, dtype=np.float64) -> tuple:
         """The CSR arrays ``(indptr, indices, data)`` of ``A_d`` (for a coarse level's Galerkin product).
 
         Parameters
@@ -316,16 +316,19 @@ class MacOperator:
             Component.
         diagonal : ndarray, optional
             :meth:`diagonal` of ``d``, if already computed.
+        dtype : numpy dtype
+            Type of the values (float32 for a single-precision hierarchy: 4 B an entry less
+            while its first coarse level is formed).
 
         Returns
         -------
         tuple of ndarray
-            int64 row pointers, int32 columns (the diagonal first in each row), float64 values.
+            int64 row pointers, int32 columns (the diagonal first in each row), values.
         """
         c, _ = self._coef()
         diag = self.diagonal(d) if diagonal is None else diagonal
         args = (self._runs[d], self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d, diag)
-        return _csr(self.n_u[d], lambda counts, csr, fill: mgk.viscous_rows(*args, counts, *csr, fill))
+        return _csr(self.n_u[d], lambda counts, csr, fill: mgk.viscous_rows(*args, counts, *csr, fill), dtype)
 
     def blocks(self, d: int | None) -> tuple:
         """The 2x2x2 block of every unknown of component ``d`` (``None``: the pressures).
@@ -410,33 +413,35 @@ class MacOperator:
         """
         return self.laplacian_compact(self.laplacian_coefficients(dinv, np.float64), x, out)
 
-    def laplacian_matrix(self, coefficients) -> tuple:
+    def laplacian_matrix(self, coefficients, dtype=np.float64) -> tuple:
         """The CSR arrays of ``L`` from :meth:`laplacian_coefficients` (diagonal first in each row).
 
         Parameters
         ----------
         coefficients : tuple
             ``(cup, diag)``.
+        dtype : numpy dtype
+            Type of the values.
 
         Returns
         -------
         tuple of ndarray
-            int64 row pointers, int32 columns, float64 values.
+            int64 row pointers, int32 columns, values.
         """
         cup, diag = coefficients
         args = (self._pruns, self._pidp, self._pstride, cup, diag)
-        return _csr(self.n_p, lambda counts, csr, fill: mgk.laplacian_rows(*args, counts, *csr, fill))
+        return _csr(self.n_p, lambda counts, csr, fill: mgk.laplacian_rows(*args, counts, *csr, fill), dtype)
 
-def _csr(n, rows):
+def _csr(n, rows, dtype=np.float64):
     """CSR arrays of ``n`` rows from a two-pass row kernel ``rows(counts, (indptr, indices,
-    data), fill)``: the entries per row first, then the rows themselves."""
+    data), fill)``: the entries per row first, then the rows themselves (values of ``dtype``)."""
     counts = np.zeros(n, np.int64)
     empty = (np.zeros(0, np.int64), np.zeros(0, np.int32), _NONE)
     rows(counts, empty, False)
     indptr = np.zeros(n + 1, np.int64)
     np.cumsum(counts, out=indptr[1:])
     del counts
-    csr = (indptr, np.empty(indptr[-1], np.int32), np.empty(indptr[-1]))
+    csr = (indptr, np.empty(indptr[-1], np.int32), np.empty(indptr[-1], dtype))
     rows(np.zeros(0, np.int64), csr, True)
     return csr
 
