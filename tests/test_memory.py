@@ -94,11 +94,11 @@ def test_info_reports_the_estimate(tmp_path, capsys):
 
 
 def test_lean_model_and_solver_choice_in_the_cli(tmp_path, capsys):
-    # the lean model from the same counts: 220 MB + 85 B/unknown + 25 B/voxel at restart 5,
+    # the lean model from the same counts: 220 MB + 85 B/unknown + 17 B/voxel at restart 5,
     # 4 B/unknown less a step: an open cube (3.95 unknowns a voxel) gets restart 3
     est = estimate_memory(np.ones((20, 20, 20), bool), axis=2)
     lean = est.with_solver("lean")
-    assert lean.bytes == int(2.2e8 + (85 - 2 * 4) * est.dofs + 25 * 8000) and lean.dofs == est.dofs
+    assert lean.bytes == int(2.2e8 + (85 - 2 * 4) * est.dofs + 17 * 8000) and lean.dofs == est.dofs
     assert estimate_memory(np.ones((20, 20, 20), bool), axis=2, solver="lean").bytes == lean.bytes
     out = tmp_path / "info.json"
     assert main(["info", SAMPLE, "--json", str(out)]) == 0

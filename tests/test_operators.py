@@ -82,8 +82,9 @@ def test_operator_holds_less_than_the_matrices():
     op = mac_operator(fluid, bc="walls", axis=0)
     ref = assemble(fluid, bc="walls", axis=0)
     csr = sum(m.data.nbytes + m.indices.nbytes + m.indptr.nbytes for m in ref.A + ref.G)
-    # four int32 padded grids (a face grid one layer longer along its axis), 2 B per velocity
-    # unknown, and 20 B per run of unknowns along z (counted here from the index grids)
+    # four pencil-compact padded grids (a face grid one layer longer along its axis: 2 B a
+    # point, 8 B a pencil along z), 2 B per velocity unknown, and 20 B per run of unknowns
+    # along z (counted here from the index grids)
     n = 26 ** 3
 
     def runs(idx):
@@ -93,8 +94,38 @@ def test_operator_holds_less_than_the_matrices():
         return int(starts.sum())
 
     nruns = sum(runs(f) for f in ref.face_index) + runs(ref.pressure_index)
-    assert op.nbytes == 3 * 4 * (n + 26 * 26) + 4 * n + 2 * sum(op.n_u) + 20 * nruns
-    assert op.nbytes < 0.4 * csr     # 0.37 here; the padding weighs less on large images (benchmarks)
+    compact = 2 * (3 * (n + 26 * 26) + n) + 8 * (2 * 27 * 26 + 2 * 26 * 26)
+    assert op.nbytes == compact + 2 * sum(op.n_u) + 20 * nruns
+    assert op.nbytes < 0.3 * csr     # 0.27 here; the padding weighs less on large images (benchmarks)
+
+
+@pytest.mark.parametrize("bc", ["walls", "periodic"])
+def test_the_compact_grids_hold_the_assembled_numbering(bc):
+    # the operator keeps its numbers as 16-bit offsets per pencil; rebuilt, they are the
+    # assembled system's numbers (periodic: the wrapped padding included, through the products)
+    rng = np.random.default_rng(8)
+    pore = _image(rng, (11, 9, 10), 0.65)
+    fluid = percolating_fluid_periodic(pore) if bc == "periodic" else flowing_fluid(pore, 1)
+    axis = None if bc == "periodic" else 1
+    force = 1 if bc == "periodic" else None
+    op = mac_operator(fluid, bc=bc, axis=axis)
+    ref = assemble(fluid, bc=bc, axis=axis, force=force)
+    for f, g in zip(op.face_index, ref.face_index):
+        np.testing.assert_array_equal(f, g)
+    np.testing.assert_array_equal(op.pressure_index, ref.pressure_index)
+    np.testing.assert_array_equal(op.rhs(force=force), ref.rhs())
+
+
+def test_an_image_too_long_for_the_compact_numbering_is_refused():
+    # a z-face pencil of 65 531 + 3 points still fits 16-bit offsets (0 .. 65 534), one more does not
+    from voxperm.stokes.operators import MAX_Z
+
+    assert MAX_Z == 65531
+    op = mac_operator(np.ones((1, 1, MAX_Z), bool), bc="walls", axis=2)
+    x = np.ones(op.dofs)
+    assert np.all(np.isfinite(op.matvec(x)))
+    with pytest.raises(ValueError, match="65532 voxels along z, more than the 65531"):
+        mac_operator(np.ones((1, 1, MAX_Z + 1), bool), bc="walls", axis=2)
 
 
 def test_bad_arguments_are_refused():

@@ -1,8 +1,12 @@
 """numba kernels of the matrix-free MAC operators (:mod:`voxperm.stokes.operators`).
 
 Each velocity component ``d`` is held as its face numbers on a one-cell padded
-face grid (int32, -1 where the face is no unknown) and one 16-bit code per
-unknown: for each of the six neighbours (slots: -1 and +1 along x, y, z) two
+face grid and one 16-bit code per unknown.  The numbers are kept *pencil-compact*
+(:func:`compact_grid`): per padded pencil along z the number of its first unknown
+(int64, ``base``) and per grid point the offset from it (uint16, ``off``; ``NONE16``
+where the point is no unknown), 2 B a point instead of an int32 grid's 4; only the
+operator's construction reads int32 grids (-1 where the face is no unknown), one at a
+time.  The codes: for each of the six neighbours (slots: -1 and +1 along x, y, z) two
 bits say what a *missing* neighbour adds to the diagonal, in units of that
 direction's coefficient (0, 1 or 2: the wall rules of :mod:`voxperm.stokes.mac`),
 and bit 12 marks a half control volume (inlet/outlet faces).  A neighbour that
@@ -16,6 +20,69 @@ import numpy as np
 HALF_CELL = 1 << 12
 """Code bit of a velocity unknown with a half control volume (inlet/outlet face)."""
 
+NONE16 = 0xFFFF
+"""Offset of a grid point that is no unknown in a pencil-compact grid."""
+
+MAX_PENCIL = NONE16 - 1
+"""The most unknowns a pencil of a compact grid can number (a padded pencil of up to
+65 534 points: images up to 65 532 voxels along z)."""
+
+
+@nb.njit(cache=True, inline="always")
+def look(off, base, q, pen):
+    """The unknown at flat point ``q`` of pencil ``pen`` of a compact grid (-1: none)."""
+    o = off[q]
+    if o == NONE16:
+        return np.int64(-1)
+    return base[pen] + np.int64(o)
+
+
+@nb.njit(cache=True, inline="always")
+def look_step(off, base, q, pen, e, s, stride, p1):
+    """The unknown ``s`` (-1 or +1) steps along axis ``e`` from flat point ``q`` of pencil
+    ``pen`` of a compact grid (``stride``: the padded grid's strides; ``p1``: pencils per
+    padded plane)."""
+    if e == 0:
+        return look(off, base, q + s * stride[0], pen + s * p1)
+    if e == 1:
+        return look(off, base, q + s * stride[1], pen + s)
+    return look(off, base, q + s, pen)
+
+
+@nb.njit(parallel=True, cache=True)
+def compact_grid(idp, p2, off, base):
+    """The pencil-compact form of the flat padded int32 grid ``idp`` (pencils of ``p2``
+    points): ``base`` per pencil, ``off`` per point; returns how many pencils span more
+    than ``MAX_PENCIL`` numbers (0: the form holds the grid exactly)."""
+    bad = 0
+    for pen in nb.prange(base.shape[0]):
+        q0 = pen * p2
+        lo, hi = np.int64(-1), np.int64(-1)
+        for k in range(p2):
+            v = np.int64(idp[q0 + k])
+            if v >= 0:
+                if lo < 0 or v < lo:
+                    lo = v
+                if v > hi:
+                    hi = v
+        if hi - lo > MAX_PENCIL:
+            bad += 1
+        base[pen] = max(lo, 0)
+        for k in range(p2):
+            v = np.int64(idp[q0 + k])
+            off[q0 + k] = NONE16 if v < 0 else np.uint16(v - lo)
+    return bad
+
+
+@nb.njit(parallel=True, cache=True)
+def expand_grid(off, base, p2, idp):
+    """The flat padded int32 grid of a compact one (the inverse of :func:`compact_grid`)."""
+    for pen in nb.prange(base.shape[0]):
+        q0 = pen * p2
+        for k in range(p2):
+            idp[q0 + k] = look(off, base, q0 + k, pen)
+    return idp
+
 
 @nb.njit(cache=True, inline="always")
 def padded_index(i0, i1, i2, n1, n2):
@@ -24,11 +91,18 @@ def padded_index(i0, i1, i2, n1, n2):
 
 
 @nb.njit(cache=True, inline="always")
-def _face_gradient(pidp, pstride, i0, i1, i2, d, g, p):
-    """``g (p_above - p_below)`` of the face at face-grid position ``(i0, i1, i2)`` of component ``d``."""
+def _face_gradient(poff, pbase, pstride, pp1, i0, i1, i2, d, g, p):
+    """``g (p_above - p_below)`` of the face at face-grid position ``(i0, i1, i2)`` of component ``d``
+    (pressure numbers from the compact grid ``poff``/``pbase``; ``pp1`` pencils per padded plane)."""
     pq = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (i2 + 1)
-    hi = pidp[pq]
-    lo = pidp[pq - pstride[d]]
+    pen = (i0 + 1) * pp1 + (i1 + 1)
+    hi = look(poff, pbase, pq, pen)
+    if d == 0:
+        lo = look(poff, pbase, pq - pstride[0], pen - pp1)
+    elif d == 1:
+        lo = look(poff, pbase, pq - pstride[1], pen - 1)
+    else:
+        lo = look(poff, pbase, pq - 1, pen)
     v = 0.0
     if hi >= 0:
         v += g * p[hi]
@@ -86,17 +160,21 @@ def face_codes(fshape, stride, fidp, lop, hip, d, axis, periodic, mirror, codes)
 
 
 @nb.njit(parallel=True, cache=True)
-def viscous_apply(runs, fshape, stride, fidp, codes, coef_axes, d, x, out, diag_only, pidp, pstride, g, p):
+def viscous_apply(runs, fshape, stride, foff, fbase, codes, coef_axes, d, x, out, diag_only,
+                  poff, pbase, pstride, g, p):
     """``out = A_d x`` (or the diagonal of ``A_d`` when ``diag_only``), matrix-free;
     plus ``G_d p`` in the same pass when ``p`` is not empty (see :func:`gradient_apply`).
 
     ``runs`` (:func:`grid_runs`) lists the unknowns: the loop never visits a face
-    that is not one."""
+    that is not one.  Face numbers from the compact grid ``foff``/``fbase``."""
     n1, n2 = fshape[1], fshape[2]
+    p1 = n1 + 2                          # pencils per padded plane of the face grid
+    pp1 = pstride[0] // pstride[1]       # ... of the pressure grid
     grad = p.shape[0] > 0
     for r in nb.prange(runs.shape[0]):
         i0, i1, s2, length, row0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3], runs[r, 4]
         qb = padded_index(i0, i1, s2, n1, n2)
+        pen = (i0 + 1) * p1 + (i1 + 1)
         for t in range(length):
             q = qb + t
             row = row0 + t
@@ -114,8 +192,12 @@ def viscous_apply(runs, fshape, stride, fidp, codes, coef_axes, d, x, out, diag_
                         nb_ = row - 1
                     elif e == 2 and s == 1 and t < length - 1:
                         nb_ = row + 1
+                    elif e == 0:
+                        nb_ = look(foff, fbase, q + s * stride[0], pen + s * p1)
+                    elif e == 1:
+                        nb_ = look(foff, fbase, q + s * stride[1], pen + s)
                     else:
-                        nb_ = fidp[q + s * stride[e]]
+                        nb_ = look(foff, fbase, q + s, pen)
                     if nb_ >= 0:
                         diag += coef
                         if not diag_only:      # x is empty then: never read it
@@ -130,34 +212,36 @@ def viscous_apply(runs, fshape, stride, fidp, codes, coef_axes, d, x, out, diag_
                 continue
             v = diag * x[row] - off
             if grad:
-                v += _face_gradient(pidp, pstride, i0, i1, s2 + t, d, g, p)
+                v += _face_gradient(poff, pbase, pstride, pp1, i0, i1, s2 + t, d, g, p)
             out[row] = v
     return out
 
 
 @nb.njit(parallel=True, cache=True)
-def gradient_apply(runs, fshape, pidp, pstride, g, d, p, out, accumulate):
+def gradient_apply(runs, fshape, poff, pbase, pstride, g, d, p, out, accumulate):
     """``out (+)= G_d p``: ``g (p_above - p_below)`` on every unknown face of component ``d``.
 
-    ``pidp`` is the one-cell padded grid of pressure numbers (-1 for none;
-    wrapped when periodic) with strides ``pstride``; a face at face-grid
-    position ``c`` has the voxel ``c`` above it and ``c - e_d`` below.
+    ``poff``/``pbase`` is the compact one-cell padded grid of pressure numbers (wrapped
+    when periodic) with strides ``pstride``; a face at face-grid position ``c`` has the
+    voxel ``c`` above it and ``c - e_d`` below.
     """
+    pp1 = pstride[0] // pstride[1]
     for r in nb.prange(runs.shape[0]):
         i0, i1, s2, length, row0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3], runs[r, 4]
         for t in range(length):
             row = row0 + t
-            v = _face_gradient(pidp, pstride, i0, i1, s2 + t, d, g, p)
+            v = _face_gradient(poff, pbase, pstride, pp1, i0, i1, s2 + t, d, g, p)
             out[row] = out[row] + v if accumulate else v
     return out
 
 
 @nb.njit(cache=True, inline="always")
-def _face_flux(s, fid, u, q, step, g):
-    """``s + g (u_below - u_above)`` for the faces at flat positions ``q`` and ``q + step``
-    of a face-number grid ``fid`` (a missing face adds nothing), in that order."""
-    lo = fid[q]
-    hi = fid[q + step]
+def _face_flux(s, off, base, u, q, pen, step, pstep, g):
+    """``s + g (u_below - u_above)`` for the faces at flat positions ``q`` (pencil ``pen``) and
+    ``q + step`` (pencil ``pen + pstep``) of a compact face-number grid (a missing face adds
+    nothing), in that order."""
+    lo = look(off, base, q, pen)
+    hi = look(off, base, q + step, pen + pstep)
     if lo >= 0:
         s += g * u[lo]
     if hi >= 0:
@@ -166,27 +250,33 @@ def _face_flux(s, fid, u, q, step, g):
 
 
 @nb.njit(parallel=True, cache=True)
-def divergence_apply(pruns, pidp, pstride, fid0, fid1, fid2, fstrides, g3, u0, u1, u2, out):
+def divergence_apply(pruns, f0off, f0base, f1off, f1base, f2off, f2base, fstrides, g3, u0, u1, u2, out):
     """``out = G^T u`` (the continuity rows): per pressure voxel ``sum_d g_d (u_below - u_above)``.
 
-    ``pruns`` lists the pressure unknowns (:func:`grid_runs`); ``fid0..2`` are
-    the padded face-number grids of the three components (flat) with strides
+    ``pruns`` lists the pressure unknowns (:func:`grid_runs`); ``f0off, f0base`` ... are
+    the compact padded face-number grids of the three components (flat) with strides
     ``fstrides[d]``; the face below voxel ``v`` along ``d`` sits at face-grid
     position ``v``, the face above at ``v + e_d`` (wrapped through the padding
     when periodic).
     """
     # one call per component, each with its own arrays: choosing an array per component in
     # the loop (and a row view of fstrides) made numba count references per voxel
-    a0, a1, a2 = fstrides[0, 0], fstrides[0, 1], fstrides[0, 0]
-    b0, b1, b2 = fstrides[1, 0], fstrides[1, 1], fstrides[1, 1]
-    c0, c1, c2 = fstrides[2, 0], fstrides[2, 1], fstrides[2, 2]
+    a0, a1 = fstrides[0, 0], fstrides[0, 1]
+    b0, b1 = fstrides[1, 0], fstrides[1, 1]
+    c0, c1 = fstrides[2, 0], fstrides[2, 1]
+    pa, pb, pc = a0 // a1, b0 // b1, c0 // c1       # pencils per padded plane of each grid
     for r in nb.prange(pruns.shape[0]):
         i0, i1, s2, length, row0 = pruns[r, 0], pruns[r, 1], pruns[r, 2], pruns[r, 3], pruns[r, 4]
+        qa = (i0 + 1) * a0 + (i1 + 1) * a1 + (s2 + 1)
+        qb = (i0 + 1) * b0 + (i1 + 1) * b1 + (s2 + 1)
+        qc = (i0 + 1) * c0 + (i1 + 1) * c1 + (s2 + 1)
+        ea = (i0 + 1) * pa + (i1 + 1)
+        eb = (i0 + 1) * pb + (i1 + 1)
+        ec = (i0 + 1) * pc + (i1 + 1)
         for t in range(length):
-            i2 = s2 + t
-            s = _face_flux(0.0, fid0, u0, (i0 + 1) * a0 + (i1 + 1) * a1 + (i2 + 1), a2, g3[0])
-            s = _face_flux(s, fid1, u1, (i0 + 1) * b0 + (i1 + 1) * b1 + (i2 + 1), b2, g3[1])
-            s = _face_flux(s, fid2, u2, (i0 + 1) * c0 + (i1 + 1) * c1 + (i2 + 1), c2, g3[2])
+            s = _face_flux(0.0, f0off, f0base, u0, qa + t, ea, a0, pa, g3[0])
+            s = _face_flux(s, f1off, f1base, u1, qb + t, eb, b1, 1, g3[1])
+            s = _face_flux(s, f2off, f2base, u2, qc + t, ec, 1, 0, g3[2])
             out[row0 + t] = s
     return out
 

@@ -13,24 +13,28 @@ vector updates and deterministic dot products.
 import numba as nb
 import numpy as np
 
-from ._matfree import HALF_CELL, padded_index
+from ._matfree import HALF_CELL, look, look_step, padded_index
 
 _CHUNK = 1 << 15
 
 # ---------------------------------------------------------------- fine level: velocity blocks
 
 @nb.njit(parallel=True, cache=True)
-def viscous_rows(runs, fshape, stride, fidp, codes, coef_axes, d, diag, counts, indptr, indices, data, fill):
+def viscous_rows(runs, fshape, stride, foff, fbase, codes, coef_axes, d, diag, counts, indptr, indices, data,
+                 fill):
     """CSR rows of the viscous block ``A_d`` (the values of
-    :func:`~voxperm.stokes._matfree.viscous_apply`), over the runs of unknowns.
+    :func:`~voxperm.stokes._matfree.viscous_apply`), over the runs of unknowns (face numbers
+    from the compact grid ``foff``/``fbase``).
 
     ``fill`` False: the entries of each row (the diagonal and the neighbours that are
     unknowns) into ``counts``; True: the rows into ``indices`` and ``data`` from ``indptr``.
     """
     n1, n2 = fshape[1], fshape[2]
+    p1 = n1 + 2
     for r in nb.prange(runs.shape[0]):
         i0, i1, s2, length, row0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3], runs[r, 4]
         qb = padded_index(i0, i1, s2, n1, n2)
+        pen = (i0 + 1) * p1 + (i1 + 1)
         for t in range(length):
             q = qb + t
             row = row0 + t
@@ -38,7 +42,7 @@ def viscous_rows(runs, fshape, stride, fidp, codes, coef_axes, d, diag, counts, 
                 c = 1
                 for e in range(3):
                     for s in (-1, 1):
-                        if fidp[q + s * stride[e]] >= 0:
+                        if look_step(foff, fbase, q, pen, e, s, stride, p1) >= 0:
                             c += 1
                 counts[row] = c
                 continue
@@ -50,7 +54,7 @@ def viscous_rows(runs, fshape, stride, fidp, codes, coef_axes, d, diag, counts, 
             for e in range(3):
                 coef = coef_axes[e] if e == d else coef_axes[e] * w
                 for s in (-1, 1):
-                    nb_ = fidp[q + s * stride[e]]
+                    nb_ = look_step(foff, fbase, q, pen, e, s, stride, p1)
                     if nb_ >= 0:
                         indices[k] = nb_
                         data[k] = -coef
@@ -72,22 +76,20 @@ def run_blocks(runs, bshape, out):
 # ---------------------------------------------------------------- fine level: pressure Laplacian
 
 @nb.njit(inline="always")
-def _face_of(fid0, fid1, fid2, fstrides, i0, i1, i2, d, up):
-    """Unknown number of the face below (``up`` False) or above voxel ``(i0, i1, i2)`` along ``d``."""
-    st = fstrides[d]
+def _face_of(off, base, st, i0, i1, i2, d, up):
+    """Unknown number of the face below (``up`` False) or above voxel ``(i0, i1, i2)`` along ``d``
+    in the compact face grid ``off``/``base`` of component ``d`` (strides ``st``)."""
+    p1 = st[0] // st[1]
     q = (i0 + 1) * st[0] + (i1 + 1) * st[1] + (i2 + 1)
+    pen = (i0 + 1) * p1 + (i1 + 1)
     if up:
-        q += st[d]
-    if d == 0:
-        return fid0[q]
-    if d == 1:
-        return fid1[q]
-    return fid2[q]
+        return look_step(off, base, q, pen, d, 1, st, p1)
+    return look(off, base, q, pen)
 
 
 @nb.njit(parallel=True, cache=True)
-def laplacian_coefficients(pruns, pidp, pstride, fid0, fid1, fid2, fstrides, g2, dinv0, dinv1, dinv2,
-                           cup, diag):
+def laplacian_coefficients(pruns, f0off, f0base, f1off, f1base, f2off, f2base, fstrides, g2, dinv0, dinv1,
+                           dinv2, cup, diag):
     """The compact form of the pressure Laplacian ``L = G^T D^-1 G`` of the MAC scheme.
 
     A face of component ``d`` that is an unknown has conductance ``g_d**2 / A_d[f, f]``;
@@ -104,14 +106,14 @@ def laplacian_coefficients(pruns, pidp, pstride, fid0, fid1, fid2, fstrides, g2,
             dg = 0.0
             for d in range(3):
                 if d == 0:
-                    dinv = dinv0
+                    dinv, off, base = dinv0, f0off, f0base
                 elif d == 1:
-                    dinv = dinv1
+                    dinv, off, base = dinv1, f1off, f1base
                 else:
-                    dinv = dinv2
+                    dinv, off, base = dinv2, f2off, f2base
                 cup[row, d] = 0.0
                 for up in (False, True):
-                    f = _face_of(fid0, fid1, fid2, fstrides, i0, i1, i2, d, up)
+                    f = _face_of(off, base, fstrides[d], i0, i1, i2, d, up)
                     if f >= 0:
                         cond = g2[d] * dinv[f]
                         dg += cond
@@ -122,12 +124,15 @@ def laplacian_coefficients(pruns, pidp, pstride, fid0, fid1, fid2, fstrides, g2,
 
 
 @nb.njit(parallel=True, cache=True)
-def laplacian_compact_apply(pruns, pidp, pstride, cup, diag, x, out):
+def laplacian_compact_apply(pruns, poff, pbase, pstride, cup, diag, x, out):
     """``out = L x`` from :func:`laplacian_coefficients`: the conductance to the voxel
-    below along ``d`` is that voxel's ``cup[., d]``."""
+    below along ``d`` is that voxel's ``cup[., d]`` (pressure numbers from the compact
+    grid ``poff``/``pbase``, :func:`~voxperm.stokes._matfree.compact_grid`)."""
+    pp1 = pstride[0] // pstride[1]
     for r in nb.prange(pruns.shape[0]):
         i0, i1, s2, length, row0 = pruns[r, 0], pruns[r, 1], pruns[r, 2], pruns[r, 3], pruns[r, 4]
         pq0 = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (s2 + 1)
+        pen = (i0 + 1) * pp1 + (i1 + 1)
         for t in range(length):
             pq = pq0 + t
             row = row0 + t
@@ -135,10 +140,17 @@ def laplacian_compact_apply(pruns, pidp, pstride, cup, diag, x, out):
             for d in range(3):
                 # inside a run the voxels above and below along z are the unknowns either
                 # side (consecutive numbers at consecutive positions): no look-up
-                up = row + 1 if d == 2 and t < length - 1 else pidp[pq + pstride[d]]
+                if d == 0:
+                    up = look(poff, pbase, pq + pstride[0], pen + pp1)
+                    lo = look(poff, pbase, pq - pstride[0], pen - pp1)
+                elif d == 1:
+                    up = look(poff, pbase, pq + pstride[1], pen + 1)
+                    lo = look(poff, pbase, pq - pstride[1], pen - 1)
+                else:
+                    up = row + 1 if t < length - 1 else look(poff, pbase, pq + 1, pen)
+                    lo = row - 1 if t > 0 else look(poff, pbase, pq - 1, pen)
                 if up >= 0:
                     off += cup[row, d] * x[up]
-                lo = row - 1 if d == 2 and t > 0 else pidp[pq - pstride[d]]
                 if lo >= 0:
                     off += cup[lo, d] * x[lo]
             out[row] = diag[row] * x[row] - off
@@ -146,15 +158,18 @@ def laplacian_compact_apply(pruns, pidp, pstride, cup, diag, x, out):
 
 
 @nb.njit(parallel=True, cache=True)
-def laplacian_rows(pruns, pidp, pstride, cup, diag, counts, indptr, indices, data, fill):
+def laplacian_rows(pruns, poff, pbase, pstride, cup, diag, counts, indptr, indices, data, fill):
     """CSR rows of ``L`` from :func:`laplacian_coefficients`: the diagonal first, then per
-    axis the voxel below and the voxel above when they are pressure unknowns.
+    axis the voxel below and the voxel above when they are pressure unknowns (numbers
+    from the compact grid ``poff``/``pbase``).
 
     ``fill`` False: the entries of each row into ``counts``; True: the rows from ``indptr``.
     """
+    pp1 = pstride[0] // pstride[1]
     for r in nb.prange(pruns.shape[0]):
         i0, i1, s2, length, row0 = pruns[r, 0], pruns[r, 1], pruns[r, 2], pruns[r, 3], pruns[r, 4]
         pq0 = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (s2 + 1)
+        pen = (i0 + 1) * pp1 + (i1 + 1)
         for t in range(length):
             pq = pq0 + t
             row = row0 + t
@@ -164,13 +179,13 @@ def laplacian_rows(pruns, pidp, pstride, cup, diag, counts, indptr, indices, dat
                 data[k] = diag[row]
             k += 1
             for d in range(3):
-                lo = pidp[pq - pstride[d]]
+                lo = look_step(poff, pbase, pq, pen, d, -1, pstride, pp1)
                 if lo >= 0:
                     if fill:
                         indices[k] = lo
                         data[k] = -cup[lo, d]
                     k += 1
-                up = pidp[pq + pstride[d]]
+                up = look_step(poff, pbase, pq, pen, d, 1, pstride, pp1)
                 if up >= 0:
                     if fill:
                         indices[k] = up

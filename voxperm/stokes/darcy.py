@@ -84,7 +84,7 @@ def plane_fluxes(system, u, a) -> np.ndarray:
     Parameters
     ----------
     system : MacSystem or MacOperator
-        Has ``face_index``, ``cell_volume`` and ``spacing``.
+        Has ``face_numbers``, ``cell_volume`` and ``spacing``.
     u : ndarray
         Face velocities of component ``a``.
     a : int
@@ -94,7 +94,7 @@ def plane_fluxes(system, u, a) -> np.ndarray:
     ndarray
         One flux per face plane, inlet to outlet.
     """
-    fid = system.face_index[a]
+    fid = system.face_numbers(a)
     g = system.cell_volume / system.spacing[a]
     vals = np.where(fid >= 0, u[np.maximum(fid, 0)], 0.0)
     other = tuple(e for e in range(3) if e != a)
@@ -123,7 +123,7 @@ def thin_channel_fraction(system, u, a) -> float:
     float
         In [0, 1].
     """
-    fid = system.face_index[a]
+    fid = system.face_numbers(a)
     exists = fid >= 0
     thin = thin_faces(fid, a, system.bc == "periodic")
     w = np.abs(u[fid[exists]])
@@ -177,7 +177,7 @@ def cell_fields(system, us, p):
     shape = system.shape
     vel = np.zeros(shape + (3,))
     for d in range(3):
-        fid = system.face_index[d]
+        fid = system.face_numbers(d)
         face = np.where(fid >= 0, us[d][np.maximum(fid, 0)], 0.0)
         if system.bc == "periodic":
             vel[..., d] = 0.5 * (face + np.roll(face, -1, axis=d))

@@ -150,6 +150,20 @@ class MacSystem:
         """
         return np.concatenate(self.rhs_u + [np.zeros(self.n_p)])
 
+    def face_numbers(self, d: int) -> np.ndarray:
+        """The unknown number of each face of component ``d`` (-1: none): ``face_index[d]``
+        (the matrix-free operator rebuilds one grid, not three).
+
+        Parameters
+        ----------
+        d : int
+
+        Returns
+        -------
+        ndarray
+        """
+        return self.face_index[d]
+
     def split(self, x):
         """Split a solution vector into its velocity components and pressure.
 

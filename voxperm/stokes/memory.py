@@ -31,7 +31,7 @@ from .mac import face_sides, pressure_unknowns
 __all__ = ["MemoryEstimate", "estimate_memory", "available_memory", "check_memory", "parse_size",
            "memory_limit", "COEFFICIENTS", "LEAN_MODEL_RESTART", "LEAN_BYTES_PER_STEP"]
 
-COEFFICIENTS = {"assembled": (2.2e8, 1010.0, 0.0), "lean": (2.2e8, 85.0, 25.0)}
+COEFFICIENTS = {"assembled": (2.2e8, 1010.0, 0.0), "lean": (2.2e8, 85.0, 17.0)}
 """Peak resident memory of a serial solve (``permeability``, walls or periodic,
 one axis) as ``base + per_dof * dofs + per_voxel * voxels`` bytes, by solver.
 
@@ -50,12 +50,14 @@ model took 105 and 25 (2-9 % above the measured peaks; the 512^3 pack: 23.7 GB e
 21.8 GB measured).  The bfloat16 preconditioned vectors and LSC's work vectors kept in the
 output lowered the peaks by 9.7-12.6 B per unknown (the 128^3 and 256^3 packs, Berea,
 FiberForm, both codes in one run), and the bfloat16 orthonormal basis (with one float32
-slot) by 7.3-10.3 B more (the same images), so the model takes 85 and 25 at the restart
+slot) by 7.3-10.3 B more (the same images), so the model took 85 and 25 at the restart
 of 5 (7-12 % above those peaks; ``benchmarks/solve_lean.py``), and 4 B per unknown less or
-more per step of the restart the solve takes (``LEAN_BYTES_PER_STEP``).  Per unknown: the FGMRES basis (11 bfloat16
-vectors at the restart of 5, and the float32 slot), the solution and product vectors, the
-multigrid hierarchies and diagonals; per voxel: the padded int32 number grids of the matrix-free operator and
-the image."""
+more per step of the restart the solve takes (``LEAN_BYTES_PER_STEP``).  The operator's
+pencil-compact number grids (16-bit offsets instead of int32) took 8 B per voxel off:
+85 and 17, 6-12 % above the peaks of the 128^3 and 256^3 packs, Berea and FiberForm
+(restarts 3, 3, 4, 3).  Per unknown: the FGMRES basis (two bfloat16 vectors a step and the
+float32 slot), the solution and product vectors, the multigrid hierarchies and diagonals;
+per voxel: the compact number grids of the matrix-free operator and the image."""
 
 
 LEAN_MODEL_RESTART = 5

@@ -12,11 +12,18 @@ saddle-point operator ``[[A, G], [G^T, 0]]``, with the same unknown numbering
 and the same values as :func:`voxperm.stokes.mac.assemble` (the kernels are in
 :mod:`voxperm.stokes._matfree`; the rules are documented in :mod:`voxperm.stokes.mac`).
 
-Memory: ``4 (n + 2)^3`` bytes per padded grid (four of them; the face grids
+The numbers are held in pencil-compact grids (per padded pencil along z the number of
+its first unknown, per grid point a 16-bit offset from it:
+:func:`voxperm.stokes._matfree.compact_grid`); each int32 grid exists only while the
+operator is built, one at a time, and :attr:`MacOperator.face_index` and
+:attr:`MacOperator.pressure_index` rebuild them when asked.
+
+Memory: ``2 (n + 2)^3`` bytes per compact grid (four of them; the face grids
 one layer more along their own axis) plus 2 bytes per velocity unknown: about
-16 B per voxel plus 6 B per pore voxel for a large cube, against about 80 B
+8 B per voxel plus 6 B per pore voxel for a large cube, against about 80 B
 per voxel for the assembled CSR blocks ``A`` and ``G`` of a 24^3 image at
-porosity 0.6 (measured in the tests: 0.28 of their bytes at that size).
+porosity 0.6 (measured in the tests: 0.27 of their bytes at that size; 0.37 with
+the int32 grids the operator held before).
 
 Examples
 --------
@@ -84,14 +91,24 @@ class MacOperator:
     n_u: list
     n_p: int
     _fshape: list = field(repr=False)
-    _fidp: list = field(repr=False)
     _fstride: list = field(repr=False)
     _codes: list = field(repr=False)
-    _pidp: np.ndarray = field(repr=False)
     _pstride: np.ndarray = field(repr=False)
     _runs: list = field(repr=False)
     _pruns: np.ndarray = field(repr=False)
+    _fcomp: list = field(repr=False)             # per component (off, base): the compact grids
+    _pcomp: tuple = field(repr=False)
     fluid: np.ndarray | None = field(default=None, repr=False)
+
+    def _fgrid(self, d):
+        """The flat padded int32 face-number grid of component ``d``, rebuilt for the caller."""
+        off, base = self._fcomp[d]
+        return kern.expand_grid(off, base, int(self._fshape[d][2]) + 2, np.empty(off.size, np.int32))
+
+    def _pgrid(self):
+        """The flat padded int32 pressure-number grid, rebuilt for the caller."""
+        off, base = self._pcomp
+        return kern.expand_grid(off, base, int(self.shape[2]) + 2, np.empty(off.size, np.int32))
 
     @property
     def cell_volume(self) -> float:
@@ -101,12 +118,23 @@ class MacOperator:
     @property
     def face_index(self) -> list:
         """Per component, the unknown number of each face (-1: none), as
-        :attr:`MacSystem.face_index <voxperm.stokes.mac.MacSystem>` (int32 views, no copy)."""
-        out = []
-        for d in range(3):
-            shp = tuple(int(n) + 2 for n in self._fshape[d])
-            out.append(self._fidp[d].reshape(shp)[1:-1, 1:-1, 1:-1])
-        return out
+        :attr:`MacSystem.face_index <voxperm.stokes.mac.MacSystem>` (int32, rebuilt from the
+        compact grids on every call: 4 B a voxel each; :meth:`face_numbers` builds one)."""
+        return [self.face_numbers(d) for d in range(3)]
+
+    def face_numbers(self, d: int) -> np.ndarray:
+        """The unknown number of each face of component ``d`` (-1: none), int32, rebuilt.
+
+        Parameters
+        ----------
+        d : int
+
+        Returns
+        -------
+        ndarray
+        """
+        shp = tuple(int(n) + 2 for n in self._fshape[d])
+        return self._fgrid(d).reshape(shp)[1:-1, 1:-1, 1:-1]
 
     @property
     def face_weight(self) -> list:
@@ -116,9 +144,9 @@ class MacOperator:
 
     @property
     def pressure_index(self) -> np.ndarray:
-        """The pressure unknown of each voxel (-1: none), an int32 view."""
+        """The pressure unknown of each voxel (-1: none), int32, rebuilt on every call."""
         shp = tuple(n + 2 for n in self.shape)
-        return self._pidp.reshape(shp)[1:-1, 1:-1, 1:-1]
+        return self._pgrid().reshape(shp)[1:-1, 1:-1, 1:-1]
 
     @property
     def dofs(self) -> int:
@@ -128,8 +156,8 @@ class MacOperator:
     @property
     def nbytes(self) -> int:
         """Bytes held by the operator's arrays."""
-        return int(sum(a.nbytes for a in self._fidp + self._codes + self._runs)
-                   + self._pidp.nbytes + self._pruns.nbytes)
+        arrs = self._codes + self._runs + [self._pruns] + [a for c in self._fcomp for a in c] + list(self._pcomp)
+        return int(sum(a.nbytes for a in arrs))
 
     def _coef(self):
         h = np.asarray(self.spacing, float)
@@ -154,8 +182,8 @@ class MacOperator:
         c, _ = self._coef()
         x = _vec(x)
         out = np.empty(self.n_u[d], x.dtype) if out is None else out
-        return kern.viscous_apply(self._runs[d], self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
-                                  x, out, False, self._pidp, self._pstride, 0.0, _NONE)
+        return kern.viscous_apply(self._runs[d], self._fshape[d], self._fstride[d], *self._fcomp[d],
+                                  self._codes[d], c, d, x, out, False, *self._pcomp, self._pstride, 0.0, _NONE)
 
     def diagonal(self, d: int) -> np.ndarray:
         """The diagonal of ``A_d`` (equal bit for bit to the assembled one).
@@ -171,8 +199,8 @@ class MacOperator:
         """
         c, _ = self._coef()
         out = np.empty(self.n_u[d])
-        return kern.viscous_apply(self._runs[d], self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
-                                  _NONE, out, True, self._pidp, self._pstride, 0.0, _NONE)
+        return kern.viscous_apply(self._runs[d], self._fshape[d], self._fstride[d], *self._fcomp[d],
+                                  self._codes[d], c, d, _NONE, out, True, *self._pcomp, self._pstride, 0.0, _NONE)
 
     def gradient(self, d: int, p: np.ndarray, out: np.ndarray | None = None,
                  accumulate: bool = False) -> np.ndarray:
@@ -196,7 +224,7 @@ class MacOperator:
         p = _vec(p)
         if out is None:
             out = np.zeros(self.n_u[d], p.dtype)
-        return kern.gradient_apply(self._runs[d], self._fshape[d], self._pidp,
+        return kern.gradient_apply(self._runs[d], self._fshape[d], *self._pcomp,
                                    self._pstride, float(g[d]), d, p, out, accumulate)
 
     def divergence(self, u, out: np.ndarray | None = None) -> np.ndarray:
@@ -218,8 +246,7 @@ class MacOperator:
         if len({a.dtype for a in u}) > 1:
             u = [a.astype(np.float64) for a in u]
         out = np.empty(self.n_p, u[0].dtype) if out is None else out
-        return kern.divergence_apply(self._pruns, self._pidp, self._pstride,
-                                     self._fidp[0], self._fidp[1], self._fidp[2],
+        return kern.divergence_apply(self._pruns, *self._fcomp[0], *self._fcomp[1], *self._fcomp[2],
                                      np.stack(self._fstride), g, u[0], u[1], u[2], out)
 
     def rhs(self, force: int | None = None, p_in: float = 1.0, p_out: float = 0.0,
@@ -251,17 +278,25 @@ class MacOperator:
                 index, value = slice(int(off[int(force)]), int(off[int(force) + 1])), V
         else:
             a = self.axis
-            fid = self._fidp[a].reshape(tuple(int(n) + 2 for n in self._fshape[a]))
             g = V / h[a]
             n = int(self._fshape[a][a])        # padded planes 1 and n: the inlet and outlet faces
             rows, vals = [], []
             for plane, v in ((1, g * p_in), (n, -g * p_out)):   # two distinct planes (n >= 2)
-                r = np.take(fid, plane, axis=a)
+                r = self._face_plane(a, plane)
                 rows.append(r[r >= 0].astype(np.int64) + off[a])
                 vals.append(np.full(rows[-1].size, v))
             index, value = np.concatenate(rows), np.concatenate(vals)
         b = SparseVector(self.dofs, index, value)
         return b if sparse else b.toarray()
+
+    def _face_plane(self, d, plane):
+        """The numbers of component ``d``'s faces in padded plane ``plane`` along ``d`` (-1:
+        none), from the compact grid (no whole int32 grid is rebuilt)."""
+        shp = tuple(int(n) + 2 for n in self._fshape[d])
+        off, base = self._fcomp[d]
+        o = np.take(off.reshape(shp), plane, axis=d)
+        b = np.take(base.reshape(shp[:2]), plane, axis=d)[:, None] if d < 2 else base.reshape(shp[:2])
+        return np.where(o == kern.NONE16, -1, b + o.astype(np.int64))
 
     def split(self, x):
         """Split a vector into its velocity components and pressure (views).
@@ -301,8 +336,8 @@ class MacOperator:
         ou, op_ = self.split(out)
         c, g = self._coef()
         for d in range(3):          # A_d u_d + G_d p in one pass over the faces
-            kern.viscous_apply(self._runs[d], self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d,
-                               u[d], ou[d], False, self._pidp, self._pstride, float(g[d]), p)
+            kern.viscous_apply(self._runs[d], self._fshape[d], self._fstride[d], *self._fcomp[d], self._codes[d],
+                               c, d, u[d], ou[d], False, *self._pcomp, self._pstride, float(g[d]), p)
         self.divergence(u, op_)
         return out
 
@@ -327,7 +362,7 @@ class MacOperator:
         """
         c, _ = self._coef()
         diag = self.diagonal(d) if diagonal is None else diagonal
-        args = (self._runs[d], self._fshape[d], self._fstride[d], self._fidp[d], self._codes[d], c, d, diag)
+        args = (self._runs[d], self._fshape[d], self._fstride[d], *self._fcomp[d], self._codes[d], c, d, diag)
         return _csr(self.n_u[d], lambda counts, csr, fill: mgk.viscous_rows(*args, counts, *csr, fill), dtype)
 
     def blocks(self, d: int | None) -> tuple:
@@ -374,8 +409,8 @@ class MacOperator:
         dinv = [_vec(a) for a in dinv]
         cup = np.empty((self.n_p, 3), dtype)
         diag = np.empty(self.n_p, dtype)
-        mgk.laplacian_coefficients(self._pruns, self._pidp, self._pstride, self._fidp[0], self._fidp[1],
-                                   self._fidp[2], np.stack(self._fstride), g ** 2, dinv[0], dinv[1],
+        mgk.laplacian_coefficients(self._pruns, *self._fcomp[0], *self._fcomp[1], *self._fcomp[2],
+                                   np.stack(self._fstride), g ** 2, dinv[0], dinv[1],
                                    dinv[2], cup, diag)
         return cup, diag
 
@@ -396,7 +431,7 @@ class MacOperator:
         x = _vec(x)
         out = np.empty(self.n_p, x.dtype) if out is None else out
         cup, diag = coefficients
-        return mgk.laplacian_compact_apply(self._pruns, self._pidp, self._pstride, cup, diag, x, out)
+        return mgk.laplacian_compact_apply(self._pruns, *self._pcomp, self._pstride, cup, diag, x, out)
 
     def laplacian(self, dinv, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``L x`` with ``L = G^T diag(dinv) G`` (coefficients in float64, made for this call).
@@ -429,7 +464,7 @@ class MacOperator:
             int64 row pointers, int32 columns, values.
         """
         cup, diag = coefficients
-        args = (self._pruns, self._pidp, self._pstride, cup, diag)
+        args = (self._pruns, *self._pcomp, self._pstride, cup, diag)
         return _csr(self.n_p, lambda counts, csr, fill: mgk.laplacian_rows(*args, counts, *csr, fill), dtype)
 
 def _csr(n, rows, dtype=np.float64):
@@ -450,6 +485,21 @@ def _padded(a, periodic, fill=-1):
     if periodic:
         return np.pad(a, 1, mode="wrap")
     return np.pad(a, 1, mode="constant", constant_values=fill)
+
+
+MAX_Z = kern.MAX_PENCIL - 3
+"""The longest image along z (axis 2) the matrix-free operator takes: a padded pencil of
+the z-face grid (``nz + 3`` points) must fit the 16-bit offsets of the compact grids."""
+
+
+def _compact(idp, shape):
+    """The pencil-compact form ``(off, base)`` of a flat padded int32 grid of interior ``shape``."""
+    p2 = int(shape[2]) + 2
+    off = np.empty(idp.size, np.uint16)
+    base = np.empty(idp.size // p2, np.int64)
+    if kern.compact_grid(idp, p2, off, base):      # MAX_Z rules this out: numbered in C order
+        raise AssertionError("a pencil of the number grid spans more than 16-bit offsets")
+    return off, base
 
 
 def _strides(shape):
@@ -483,8 +533,9 @@ def mac_operator(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
     Raises
     ------
     InputError
-        For an unknown wall rule or boundary condition, a missing flow axis, or
-        more than 2**31 unknowns in one component.
+        For an unknown wall rule or boundary condition, a missing flow axis,
+        more than 2**31 unknowns in one component, or an image longer than ``MAX_Z``
+        along z.
     """
     if wall not in WALL_RULES:
         raise InputError(f"unknown wall rule {wall!r}: use 'mirror' or 'corner'")
@@ -494,12 +545,19 @@ def mac_operator(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
     if not periodic and axis not in (0, 1, 2):
         raise InputError(f"bc='walls' needs a flow axis 0, 1 or 2, got {axis!r}")
     fluid = np.ascontiguousarray(fluid, dtype=bool)
+    if fluid.shape[2] > MAX_Z:
+        raise InputError(f"the image is {fluid.shape[2]} voxels along z, more than the {MAX_Z} the "
+                         "matrix-free operator numbers per pencil: put that axis first "
+                         "(np.moveaxis(image, 2, 0)) or use solver='assembled'")
     pid, n_p = pressure_unknowns(fluid, periodic)
     if n_p >= 2 ** 31:
         raise InputError("more than 2**31 pressure unknowns: split the image")
     pidp = _padded(pid.astype(np.int32), periodic).ravel()
     del pid
-    fshape, fidp_l, fstride, codes_l, n_u, runs_l = [], [], [], [], [], []
+    pruns = kern.grid_runs(np.array(fluid.shape, np.int64), pidp)
+    pcomp = _compact(pidp, fluid.shape)
+    del pidp                      # one int32 grid at a time: the operator keeps the compact ones
+    fshape, fstride, codes_l, n_u, runs_l, fcomp = [], [], [], [], [], []
     ax = -1 if axis is None or periodic else int(axis)
     for d in range(3):
         lo, hi = face_sides(fluid, d, periodic, axis)
@@ -519,12 +577,12 @@ def mac_operator(fluid: np.ndarray, bc: str = "walls", axis: int | None = None,
                                 wall == "mirror", kern.empty_codes(nu))
         fshape.append(np.array(fid.shape, np.int64))
         runs_l.append(kern.grid_runs(fshape[-1], fidp))
-        fidp_l.append(fidp)
+        fcomp.append(_compact(fidp, fid.shape))
+        del fidp, lop, hip, fid
         fstride.append(st)
         codes_l.append(codes)
         n_u.append(nu)
     return MacOperator(shape=tuple(fluid.shape), spacing=tuple(float(s) for s in spacing), bc=bc,
                        axis=None if periodic else int(axis), wall=wall, n_u=n_u, n_p=n_p,
-                       _fshape=fshape, _fidp=fidp_l, _fstride=fstride, _codes=codes_l, _pidp=pidp,
-                       _pstride=_strides(fluid.shape), _runs=runs_l,
-                       _pruns=kern.grid_runs(np.array(fluid.shape, np.int64), pidp), fluid=fluid)
+                       _fshape=fshape, _fstride=fstride, _codes=codes_l, _pstride=_strides(fluid.shape),
+                       _runs=runs_l, _pruns=pruns, _fcomp=fcomp, _pcomp=pcomp, fluid=fluid)

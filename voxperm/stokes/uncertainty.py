@@ -176,7 +176,7 @@ def wall_sensitivity(system, us, power: float, wall: str = "corner") -> float:
     Parameters
     ----------
     system : MacSystem or MacOperator
-        Has ``face_index``, ``face_weight``, ``fluid``, ``spacing``, ``bc``.
+        Has ``face_numbers``, ``face_weight``, ``fluid``, ``spacing``, ``bc``.
     us : list of 3 ndarray
         Face velocities of the solution (reference units, unit viscosity).
     power : float
@@ -212,11 +212,11 @@ def wall_sensitivity(system, us, power: float, wall: str = "corner") -> float:
     fluid = np.ascontiguousarray(system.fluid, dtype=bool)
     periodic = system.bc == "periodic"
     total = 0.0
-    fids, weights = system.face_index, system.face_weight   # properties on a MacOperator: once
+    weights = system.face_weight               # a property on a MacOperator: once
     for d in range(3):
         if us[d].size == 0:
             continue
-        total += wall_shear_sum(fids[d], np.asarray(us[d], float), np.asarray(weights[d], float),
+        total += wall_shear_sum(system.face_numbers(d), np.asarray(us[d], float), np.asarray(weights[d], float),
                                 fluid, d, periodic, wall == "mirror", inv_h2)
     return float(total * vol / power)
 
