@@ -279,6 +279,17 @@ _CHUNK = 8192
 """Entries per task of the basis kernels: a chunk of ``w`` stays in cache across the rows."""
 
 
+@nb.njit(cache=True, inline="always")
+def _sum_chunks(part, k, h):
+    """``h[j] = sum_c part[c, j]``, the chunks in order (deterministic)."""
+    for j in range(k):
+        s = 0.0
+        for c in range(part.shape[0]):
+            s += part[c, j]
+        h[j] = s
+    return h
+
+
 @nb.njit(parallel=True, cache=True)
 def basis_dot(V, k, w, h):
     """``h[:k] = V[:k] @ w`` summed in double for a float32 basis ``V`` (no upcast copy)."""
@@ -293,12 +304,7 @@ def basis_dot(V, k, w, h):
             for i in range(lo, hi):
                 s += V[j, i] * w[i]
             part[c, j] = s
-    for j in range(k):
-        s = 0.0
-        for c in range(nch):
-            s += part[c, j]
-        h[j] = s
-    return h
+    return _sum_chunks(part, k, h)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -320,12 +326,7 @@ def basis_dot_bfloat16(V, k, w, h):
             for i in range(lo, hi):
                 s += val[i - lo] * w[i]
             part[c, j] = s
-    for j in range(k):
-        s = 0.0
-        for c in range(nch):
-            s += part[c, j]
-        h[j] = s
-    return h
+    return _sum_chunks(part, k, h)
 
 
 def basis_subtract(V, k, h, w):
