@@ -59,13 +59,17 @@ def main():
                            rel_diff=diff, residual_assembled=a.relative_residual,
                            residual_lean=b.relative_residual, iterations_assembled=a.iterations,
                            iterations_lean=b.iterations, seconds_assembled=res["assembled"][1],
-                           seconds_lean=res["lean"][1], within_bound=abs(diff) <= BOUND)
+                           seconds_lean=res["lean"][1], lean_solver_used=b.solver,
+                           # an axis the lean solve handed to the assembled solver compares nothing
+                           within_bound=abs(diff) <= BOUND and b.solver == "lean")
                 rows.append(row)
                 print(f"{name:>16} {bc:>8} {ax:>4} {a.k_mD:15.9g} {b.k_mD:15.9g} {diff:+9.1e} "
                       f"{a.relative_residual:8.1e} {b.relative_residual:8.1e} {a.iterations:7d} "
-                      f"{b.iterations:8d} {res['assembled'][1]:6.0f} {res['lean'][1]:6.0f}", flush=True)
+                      f"{b.iterations:8d} {res['assembled'][1]:6.0f} {res['lean'][1]:6.0f}"
+                      + ("" if b.solver == "lean" else f"  (lean stalled: {b.solver} used)"), flush=True)
     bad = [r for r in rows if not r["within_bound"]]
-    print(f"{len(rows) - len(bad)}/{len(rows)} within {BOUND:g} relative (seconds: all three axes of one bc)")
+    print(f"{len(rows) - len(bad)}/{len(rows)} within {BOUND:g} relative and solved by the lean solver "
+          "(seconds: all three axes of one bc)")
     if args.json:
         write_json(args.json, dict(bound=BOUND, rows=rows))
     sys.exit(1 if bad else 0)

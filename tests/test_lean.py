@@ -189,7 +189,7 @@ def test_preconditioner_memory_is_small():
 
 
 def test_restart_follows_the_budget():
-    assert restart_for(10 ** 6, 10 ** 6) == 3               # 32 B/voxel, 8 B per step: the floor
+    assert restart_for(10 ** 6, 10 ** 6) == 5               # 32 B/voxel, 8 B per step: the floor
     assert restart_for(10 ** 6, 2 * 10 ** 6) == 7
     assert restart_for(10 ** 5, 10 ** 6) == 39
     assert restart_for(10 ** 4, 10 ** 6) == 40

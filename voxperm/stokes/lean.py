@@ -39,15 +39,19 @@ KRYLOV_BYTES_PER_VOXEL = 32
 and unknown in single precision (float32 ``V`` and ``Z``): the bfloat16 ``V`` and ``Z`` then
 hold half of it at the same restart."""
 
-MIN_RESTART, MAX_RESTART = 3, 40
-"""The range of the restart :func:`restart_for` chooses.  At 3 against 5 (bfloat16 basis,
-fresh processes in one run, along z) the 256^3 pack held 2131 against 2317 MB with 23
-against 22 iterations, the 128^3 pack 447 against 469 MB (23 against 22), Berea 200^3
-778 against 793 MB (30 against 28); the budget gives dense packs 3 and Berea 4."""
+MIN_RESTART, MAX_RESTART = 5, 40
+"""The range of the restart :func:`restart_for` chooses.  Not below 5: at restart 3 the lean
+solve of FiberForm 100^3 along x stalled (relative residual 0.83 after 101 iterations, at
+rtol 1e-6 with a bfloat16 basis and at 1e-8 with a float64 one; the assembled solver then
+took over), where restart 5 converges in 58 and 72 iterations.  On the dense packs and Berea
+restart 3 would hold 4 B per unknown a step less (the 256^3 pack 2131 against 2317 MB with
+23 against 22 iterations), which is why the memory check still falls back to it
+(``SHORT_RESTART``) rather than refuse a solve."""
 SHORT_RESTART = 3
 """The shortest restart a lean solve takes where the machine's memory is short
-(:func:`lean_workspace`): images whose budget allows a longer one are shortened, down to
-this, until the rest of the solve fits."""
+(:func:`lean_workspace`): the restart is shortened, down to this, until the rest of the
+solve fits; where that stalls (FiberForm along x does at 3), the stall rule hands the axis
+to the assembled solver, which says so."""
 
 LEAN_STALL_WINDOW = 100
 """A lean solve whose residual falls by less than 10 % over this many iterations has
@@ -76,12 +80,12 @@ def restart_for(dofs: int, voxels: int, single: bool = True,
     Returns
     -------
     int
-        Between ``MIN_RESTART`` (3) and ``MAX_RESTART`` (40).
+        Between ``MIN_RESTART`` (5) and ``MAX_RESTART`` (40).
 
     Examples
     --------
     >>> restart_for(730_000, 1_000_000)
-    4
+    5
     >>> restart_for(50_000, 1_000_000)
     40
     """

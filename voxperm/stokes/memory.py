@@ -54,8 +54,8 @@ slot) by 7.3-10.3 B more (the same images), so the model took 85 and 25 at the r
 of 5 (7-12 % above those peaks; ``benchmarks/solve_lean.py``), and 4 B per unknown less or
 more per step of the restart the solve takes (``LEAN_BYTES_PER_STEP``).  The operator's
 pencil-compact number grids (16-bit offsets instead of int32) took 8 B per voxel off:
-85 and 17, 6-12 % above the peaks of the 128^3 and 256^3 packs, Berea and FiberForm
-(restarts 3, 3, 4, 3).  Per unknown: the FGMRES basis (two bfloat16 vectors a step and the
+85 and 17, 7-11 % above the peaks of the 128^3 and 256^3 packs, Berea and FiberForm
+(restart 5 each).  Per unknown: the FGMRES basis (two bfloat16 vectors a step and the
 float32 slot), the solution and product vectors, the multigrid hierarchies and diagonals;
 per voxel: the compact number grids of the matrix-free operator and the image."""
 
