@@ -280,6 +280,14 @@ _CHUNK = 8192
 
 
 @nb.njit(cache=True, inline="always")
+def _bfloat16_row(V, j, lo, hi, buf):
+    """Widen entries ``lo:hi`` of the bfloat16 row ``V[j]`` (uint16 patterns) into ``buf``
+    (uint32, read through its float32 view): the top 16 bits of each float32."""
+    for i in range(lo, hi):
+        buf[i - lo] = np.uint32(V[j, i]) << np.uint32(16)
+
+
+@nb.njit(cache=True, inline="always")
 def _sum_chunks(part, k, h):
     """``h[j] = sum_c part[c, j]``, the chunks in order (deterministic)."""
     for j in range(k):
@@ -320,8 +328,7 @@ def basis_dot_bfloat16(V, k, w, h):
         buf = np.empty(hi - lo, np.uint32)
         val = buf.view(np.float32)
         for j in range(k):
-            for i in range(lo, hi):
-                buf[i - lo] = np.uint32(V[j, i]) << np.uint32(16)
+            _bfloat16_row(V, j, lo, hi, buf)
             s = 0.0
             for i in range(lo, hi):
                 s += val[i - lo] * w[i]
@@ -394,8 +401,7 @@ def basis_combine_bfloat16(Z, k, y, x):
         val = buf.view(np.float32)
         for j in range(k):
             yj = y[j]
-            for i in range(lo, hi):
-                buf[i - lo] = np.uint32(Z[j, i]) << np.uint32(16)
+            _bfloat16_row(Z, j, lo, hi, buf)
             for i in range(lo, hi):
                 x[i] += yj * val[i - lo]
     return x

@@ -25,7 +25,7 @@ NONE16 = 0xFFFF
 
 MAX_PENCIL = NONE16 - 1
 """The most unknowns a pencil of a compact grid can number (a padded pencil of up to
-65 534 points: images up to 65 532 voxels along z)."""
+65 534 points; :data:`voxperm.stokes.operators.MAX_Z` is the image length that follows)."""
 
 
 @nb.njit(cache=True, inline="always")
@@ -97,12 +97,7 @@ def _face_gradient(poff, pbase, pstride, pp1, i0, i1, i2, d, g, p):
     pq = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (i2 + 1)
     pen = (i0 + 1) * pp1 + (i1 + 1)
     hi = look(poff, pbase, pq, pen)
-    if d == 0:
-        lo = look(poff, pbase, pq - pstride[0], pen - pp1)
-    elif d == 1:
-        lo = look(poff, pbase, pq - pstride[1], pen - 1)
-    else:
-        lo = look(poff, pbase, pq - 1, pen)
+    lo = look_step(poff, pbase, pq, pen, d, -1, pstride, pp1)
     v = 0.0
     if hi >= 0:
         v += g * p[hi]
@@ -192,12 +187,8 @@ def viscous_apply(runs, fshape, stride, foff, fbase, codes, coef_axes, d, x, out
                         nb_ = row - 1
                     elif e == 2 and s == 1 and t < length - 1:
                         nb_ = row + 1
-                    elif e == 0:
-                        nb_ = look(foff, fbase, q + s * stride[0], pen + s * p1)
-                    elif e == 1:
-                        nb_ = look(foff, fbase, q + s * stride[1], pen + s)
                     else:
-                        nb_ = look(foff, fbase, q + s, pen)
+                        nb_ = look_step(foff, fbase, q, pen, e, s, stride, p1)
                     if nb_ >= 0:
                         diag += coef
                         if not diag_only:      # x is empty then: never read it

@@ -140,15 +140,14 @@ def laplacian_compact_apply(pruns, poff, pbase, pstride, cup, diag, x, out):
             for d in range(3):
                 # inside a run the voxels above and below along z are the unknowns either
                 # side (consecutive numbers at consecutive positions): no look-up
-                if d == 0:
-                    up = look(poff, pbase, pq + pstride[0], pen + pp1)
-                    lo = look(poff, pbase, pq - pstride[0], pen - pp1)
-                elif d == 1:
-                    up = look(poff, pbase, pq + pstride[1], pen + 1)
-                    lo = look(poff, pbase, pq - pstride[1], pen - 1)
+                if d == 2 and t < length - 1:
+                    up = row + 1
                 else:
-                    up = row + 1 if t < length - 1 else look(poff, pbase, pq + 1, pen)
-                    lo = row - 1 if t > 0 else look(poff, pbase, pq - 1, pen)
+                    up = look_step(poff, pbase, pq, pen, d, 1, pstride, pp1)
+                if d == 2 and t > 0:
+                    lo = row - 1
+                else:
+                    lo = look_step(poff, pbase, pq, pen, d, -1, pstride, pp1)
                 if up >= 0:
                     off += cup[row, d] * x[up]
                 if lo >= 0:

@@ -187,7 +187,7 @@ def estimate_memory(pore: np.ndarray, axis="z", bc: str = "walls", solver: str =
 def _estimate(solver, dofs, voxels, axis) -> MemoryEstimate:
     full = _model(solver, dofs, voxels)
     low = _model(solver, dofs, voxels, SHORT_RESTART) if solver == "lean" else full
-    return MemoryEstimate(bytes=full, dofs=dofs, voxels=voxels, axis=axis, solver=solver, min_bytes=min(low, full))
+    return MemoryEstimate(bytes=full, dofs=dofs, voxels=voxels, axis=axis, solver=solver, min_bytes=low)
 
 
 def _model(solver, dofs, voxels, restart=None) -> int:

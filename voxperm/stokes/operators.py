@@ -102,13 +102,11 @@ class MacOperator:
 
     def _fgrid(self, d):
         """The flat padded int32 face-number grid of component ``d``, rebuilt for the caller."""
-        off, base = self._fcomp[d]
-        return kern.expand_grid(off, base, int(self._fshape[d][2]) + 2, np.empty(off.size, np.int32))
+        return _expand(self._fcomp[d], self._fshape[d])
 
     def _pgrid(self):
         """The flat padded int32 pressure-number grid, rebuilt for the caller."""
-        off, base = self._pcomp
-        return kern.expand_grid(off, base, int(self.shape[2]) + 2, np.empty(off.size, np.int32))
+        return _expand(self._pcomp, self.shape)
 
     @property
     def cell_volume(self) -> float:
@@ -500,6 +498,12 @@ def _compact(idp, shape):
     if kern.compact_grid(idp, p2, off, base):      # MAX_Z rules this out: numbered in C order
         raise AssertionError("a pencil of the number grid spans more than 16-bit offsets")
     return off, base
+
+
+def _expand(comp, shape):
+    """The flat padded int32 grid of interior ``shape`` from its compact form ``(off, base)``."""
+    off, base = comp
+    return kern.expand_grid(off, base, int(shape[2]) + 2, np.empty(off.size, np.int32))
 
 
 def _strides(shape):
