@@ -209,14 +209,23 @@ def _find(parent, i):
     return r
 
 
-@nb.njit(cache=True)
-def aggregate(indptr, indices, block):
+def aggregate(indptr, indices, block, planes=None):
     """Split the unknowns of each block into their connected components (the aggregates).
 
     Two unknowns of one block are joined when the matrix couples them; no
     aggregate joins unknowns that are not connected inside their block, so
     pores that do not touch are never merged.  Aggregates are numbered in the
     order of their first (lowest) unknown.
+
+    Parameters
+    ----------
+    indptr, indices : ndarray
+        The CSR pattern of the level's matrix.
+    block : ndarray
+        The block of every unknown.
+    planes : int64 ndarray, optional
+        Where each block plane's unknowns start (``multigrid._planes``): the planes are
+        split in parallel (a block lies in one plane); default: one plane.
 
     Returns
     -------
@@ -227,33 +236,47 @@ def aggregate(indptr, indices, block):
     cblock : ndarray
         Block of every aggregate.
     """
+    if planes is None:
+        planes = np.array([0, block.shape[0]], np.int64)
+    return _aggregate(indptr, indices, block, planes)
+
+
+@nb.njit(parallel=True, cache=True)
+def _aggregate(indptr, indices, block, planes):
     n = block.shape[0]
+    npl = planes.shape[0] - 1
     parent = np.arange(n).astype(np.int32)
-    for i in range(n):
-        bi = block[i]
-        for k in range(indptr[i], indptr[i + 1]):
-            j = indices[k]
-            if j != i and block[j] == bi:
-                ri = _find(parent, i)
-                rj = _find(parent, j)
-                if ri != rj:
-                    if ri < rj:
-                        parent[rj] = ri
-                    else:
-                        parent[ri] = rj
+    roots = np.zeros(npl + 1, np.int64)
+    for p in nb.prange(npl):
+        for i in range(planes[p], planes[p + 1]):
+            bi = block[i]
+            for k in range(indptr[i], indptr[i + 1]):
+                j = indices[k]
+                if j != i and block[j] == bi:       # then j is in this plane too
+                    ri = _find(parent, i)
+                    rj = _find(parent, j)
+                    if ri != rj:                    # a component's root is its lowest unknown
+                        if ri < rj:
+                            parent[rj] = ri
+                        else:
+                            parent[ri] = rj
+        for i in range(planes[p], planes[p + 1]):
+            if _find(parent, i) == i:
+                roots[p + 1] += 1
+    first = np.cumsum(roots)
     agg = np.empty(n, np.int32)
-    nc = 0
-    for i in range(n):
-        r = _find(parent, i)
-        if r == i:
-            agg[i] = nc
-            nc += 1
-        else:
-            agg[i] = agg[r]         # r < i: already numbered
-    cblock = np.empty(nc, block.dtype)
-    for i in range(n):
-        cblock[agg[i]] = block[i]
-    return agg, nc, cblock
+    cblock = np.empty(first[-1], block.dtype)
+    for p in nb.prange(npl):
+        nc = first[p]
+        for i in range(planes[p], planes[p + 1]):
+            r = _find(parent, i)
+            if r == i:
+                agg[i] = nc
+                cblock[nc] = block[i]
+                nc += 1
+            else:
+                agg[i] = agg[r]         # r < i, in this plane: already numbered
+    return agg, first[-1], cblock
 
 
 @nb.njit(cache=True)
@@ -273,56 +296,74 @@ def members(agg, nc):
     return start, order
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(cache=True, inline="always")
+def _row_bounds(c, nchunk, nc):
+    return c * nc // nchunk, (c + 1) * nc // nchunk
+
+
+@nb.njit(cache=True, inline="always")
+def _sort_row(cidx, cval, lo, hi):
+    """Insertion sort of one coarse row's few entries by column (values carried along)."""
+    for a in range(lo + 1, hi):
+        j, v = cidx[a], cval[a]
+        b = a - 1
+        while b >= lo and cidx[b] > j:
+            cidx[b + 1], cval[b + 1] = cidx[b], cval[b]
+            b -= 1
+        cidx[b + 1], cval[b + 1] = j, v
+
+
 def galerkin(indptr, indices, data, agg, start, order, nc):
-    """``P^T A P`` for the piecewise-constant prolongation ``P`` of ``agg`` (CSR, sorted columns)."""
+    """``P^T A P`` for the piecewise-constant prolongation ``P`` of ``agg`` (CSR, sorted columns).
+
+    Each coarse row gathers the entries of its members' rows, in the members' order and each
+    row's order, into the aggregates they fall in: a marker per aggregate (one array per
+    chunk of rows, no allocation per row) finds an aggregate's slot, and each coarse entry is
+    the sum of its contributions in that order (the same bits every run, whatever the
+    threads), then the row's few entries are sorted by column.
+    """
+    return _galerkin(indptr, indices, data, agg, start, order, nc, max(1, min(nc, nb.get_num_threads())))
+
+
+@nb.njit(parallel=True, cache=True)
+def _galerkin(indptr, indices, data, agg, start, order, nc, nchunk):
     counts = np.zeros(nc + 1, np.int64)
-    for I in nb.prange(nc):
-        m = 0
-        for t in range(start[I], start[I + 1]):
-            i = order[t]
-            m += indptr[i + 1] - indptr[i]
-        cols = np.empty(m, np.int32)
-        m = 0
-        for t in range(start[I], start[I + 1]):
-            i = order[t]
-            for k in range(indptr[i], indptr[i + 1]):
-                cols[m] = agg[indices[k]]
-                m += 1
-        cols.sort()
-        u = 0
-        for t in range(m):
-            if t == 0 or cols[t] != cols[t - 1]:
-                u += 1
-        counts[I + 1] = u
+    for c in nb.prange(nchunk):
+        lo, hi = _row_bounds(c, nchunk, nc)
+        mark = np.full(nc, -1, np.int32)
+        for I in range(lo, hi):
+            u = 0
+            for t in range(start[I], start[I + 1]):
+                i = order[t]
+                for k in range(indptr[i], indptr[i + 1]):
+                    J = agg[indices[k]]
+                    if mark[J] != I:
+                        mark[J] = I
+                        u += 1
+            counts[I + 1] = u
     cptr = np.cumsum(counts)
     cidx = np.empty(cptr[-1], np.int32)
-    cval = np.zeros(cptr[-1])
-    for I in nb.prange(nc):
-        m = 0
-        for t in range(start[I], start[I + 1]):
-            i = order[t]
-            m += indptr[i + 1] - indptr[i]
-        cols = np.empty(m, np.int32)
-        vals = np.empty(m)
-        m = 0
-        for t in range(start[I], start[I + 1]):
-            i = order[t]
-            for k in range(indptr[i], indptr[i + 1]):
-                cols[m] = agg[indices[k]]
-                vals[m] = data[k]
-                m += 1
-        perm = np.argsort(cols, kind="mergesort")   # stable: the sums in one order every run
-        base = cptr[I]
-        u = -1
-        last = -1
-        for t in range(m):
-            j = cols[perm[t]]
-            if j != last:
-                u += 1
-                cidx[base + u] = j
-                last = j
-            cval[base + u] += vals[perm[t]]
+    cval = np.empty(cptr[-1])
+    for c in nb.prange(nchunk):
+        lo, hi = _row_bounds(c, nchunk, nc)
+        mark = np.full(nc, -1, np.int32)
+        slot = np.empty(nc, np.int32)
+        for I in range(lo, hi):
+            base = cptr[I]
+            u = 0
+            for t in range(start[I], start[I + 1]):
+                i = order[t]
+                for k in range(indptr[i], indptr[i + 1]):
+                    J = agg[indices[k]]
+                    if mark[J] != I:
+                        mark[J] = I
+                        slot[J] = u
+                        cidx[base + u] = J
+                        cval[base + u] = data[k]
+                        u += 1
+                    else:
+                        cval[base + slot[J]] += data[k]
+            _sort_row(cidx, cval, base, base + u)
     return cptr, cidx, cval
 
 

@@ -187,14 +187,15 @@ class AggregationMG:
             if lev.n <= COARSEST:
                 self._coarsest = _direct(ip, ix, dv)
                 break
-            agg, nc, cblock = kern.aggregate(ip, ix, block)
+            planes = _planes(block, bshape)
+            agg, nc, cblock = kern.aggregate(ip, ix, block, planes)
             if nc > 0.9 * lev.n:        # no coarsening left (isolated unknowns): solve here directly
                 self._coarsest = _direct(ip, ix, dv)
                 break
             start, order = kern.members(agg, nc)
             cip, cix, cdv = kern.galerkin(ip, ix, dv, agg, start, order, nc)
             del start, order
-            lev.agg, lev.planes = agg, _planes(block, bshape)
+            lev.agg, lev.planes = agg, planes
             block, bshape = _coarser_blocks(cblock, bshape)
             ip, ix, dv = cip, cix, cdv
             self.levels.append(_csr_level(cip, cix, cdv))
