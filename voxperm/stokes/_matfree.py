@@ -154,6 +154,72 @@ def face_codes(fshape, stride, fidp, lop, hip, d, axis, periodic, mirror, codes)
     return codes
 
 
+@nb.njit(cache=True, inline="always")
+def _at(o, base):
+    """The unknown of a compact grid's offset ``o`` in a pencil numbered from ``base`` (-1: none)."""
+    if o == NONE16:
+        return np.int64(-1)
+    return base + np.int64(o)
+
+
+@nb.njit(cache=True, inline="always")
+def _viscous_term(nb_, x, coef, full, code, slot, diag, off, diag_only):
+    """One neighbour of a velocity unknown (``slot`` 0-5: -1/+1 along x, y, z): its
+    coupling when it is an unknown, else what the code says a missing one adds to the
+    diagonal (``full``: the coefficient itself along the component's own axis, else 0,
+    then ``k`` times ``coef``)."""
+    if nb_ >= 0:
+        diag += coef
+        if not diag_only:      # x is empty then: never read it
+            off += coef * x[nb_]
+    else:
+        k = (code >> (2 * slot)) & 3
+        if k:
+            diag += full if full > 0.0 else k * coef
+    return diag, off
+
+
+@nb.njit(cache=True, inline="always")
+def _viscous_run(r, runs, fshape, stride, foff, fbase, codes, coef_axes, d, x, out, diag_only, grad,
+                 poff, pbase, pstride, g, p):
+    """The rows of run ``r`` for :func:`viscous_apply` (``diag_only`` and ``grad`` are
+    constants in each of its loops, so the branches on them fold)."""
+    n1, n2 = fshape[1], fshape[2]
+    p1 = n1 + 2                          # pencils per padded plane of the face grid
+    pp1 = pstride[0] // pstride[1]       # ... of the pressure grid
+    s0, s1 = stride[0], stride[1]
+    c0, c1, c2 = coef_axes[0], coef_axes[1], coef_axes[2]
+    f0 = c0 if d == 0 else 0.0           # a missing neighbour along the component's own axis
+    f1 = c1 if d == 1 else 0.0           # adds the coefficient itself
+    f2 = c2 if d == 2 else 0.0
+    i0, i1, s2, length, row0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3], runs[r, 4]
+    qb = padded_index(i0, i1, s2, n1, n2)
+    pen = (i0 + 1) * p1 + (i1 + 1)
+    bxm, bxp, bym, byp, bz = fbase[pen - p1], fbase[pen + p1], fbase[pen - 1], fbase[pen + 1], fbase[pen]
+    for t in range(length):
+        q = qb + t
+        row = row0 + t
+        code = codes[row]
+        w = 0.5 if code & HALF_CELL else 1.0
+        e0 = c0 if d == 0 else c0 * w
+        e1 = c1 if d == 1 else c1 * w
+        e2 = c2 if d == 2 else c2 * w
+        diag, off = _viscous_term(_at(foff[q - s0], bxm), x, e0, f0, code, 0, 0.0, 0.0, diag_only)
+        diag, off = _viscous_term(_at(foff[q + s0], bxp), x, e0, f0, code, 1, diag, off, diag_only)
+        diag, off = _viscous_term(_at(foff[q - s1], bym), x, e1, f1, code, 2, diag, off, diag_only)
+        diag, off = _viscous_term(_at(foff[q + s1], byp), x, e1, f1, code, 3, diag, off, diag_only)
+        zm = row - 1 if t > 0 else _at(foff[q - 1], bz)
+        diag, off = _viscous_term(zm, x, e2, f2, code, 4, diag, off, diag_only)
+        zp = row + 1 if t < length - 1 else _at(foff[q + 1], bz)
+        diag, off = _viscous_term(zp, x, e2, f2, code, 5, diag, off, diag_only)
+        if diag_only:
+            out[row] = diag
+        elif grad:
+            out[row] = diag * x[row] - off + _face_gradient(poff, pbase, pstride, pp1, i0, i1, s2 + t, d, g, p)
+        else:
+            out[row] = diag * x[row] - off
+
+
 @nb.njit(parallel=True, cache=True)
 def viscous_apply(runs, fshape, stride, foff, fbase, codes, coef_axes, d, x, out, diag_only,
                   poff, pbase, pstride, g, p):
@@ -161,50 +227,24 @@ def viscous_apply(runs, fshape, stride, foff, fbase, codes, coef_axes, d, x, out
     plus ``G_d p`` in the same pass when ``p`` is not empty (see :func:`gradient_apply`).
 
     ``runs`` (:func:`grid_runs`) lists the unknowns: the loop never visits a face
-    that is not one.  Face numbers from the compact grid ``foff``/``fbase``."""
-    n1, n2 = fshape[1], fshape[2]
-    p1 = n1 + 2                          # pencils per padded plane of the face grid
-    pp1 = pstride[0] // pstride[1]       # ... of the pressure grid
-    grad = p.shape[0] > 0
-    for r in nb.prange(runs.shape[0]):
-        i0, i1, s2, length, row0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3], runs[r, 4]
-        qb = padded_index(i0, i1, s2, n1, n2)
-        pen = (i0 + 1) * p1 + (i1 + 1)
-        for t in range(length):
-            q = qb + t
-            row = row0 + t
-            code = codes[row]
-            w = 0.5 if code & HALF_CELL else 1.0
-            diag = 0.0
-            off = 0.0
-            slot = 0
-            for e in range(3):
-                coef = coef_axes[e] if e == d else coef_axes[e] * w
-                for s in (-1, 1):
-                    # inside a run the neighbours along z are the unknowns either side
-                    # (a run is consecutive numbers at consecutive positions): no look-up
-                    if e == 2 and s == -1 and t > 0:
-                        nb_ = row - 1
-                    elif e == 2 and s == 1 and t < length - 1:
-                        nb_ = row + 1
-                    else:
-                        nb_ = look_step(foff, fbase, q, pen, e, s, stride, p1)
-                    if nb_ >= 0:
-                        diag += coef
-                        if not diag_only:      # x is empty then: never read it
-                            off += coef * x[nb_]
-                    else:
-                        k = (code >> (2 * slot)) & 3
-                        if k:
-                            diag += (coef_axes[e] if e == d else k * coef)
-                    slot += 1
-            if diag_only:
-                out[row] = diag
-                continue
-            v = diag * x[row] - off
-            if grad:
-                v += _face_gradient(poff, pbase, pstride, pp1, i0, i1, s2 + t, d, g, p)
-            out[row] = v
+    that is not one.  Face numbers from the compact grid ``foff``/``fbase``; the four
+    lateral neighbour pencils' first numbers are read once a run, and inside a run the
+    neighbours along z are the unknowns either side (a run is consecutive numbers at
+    consecutive positions).  The six neighbours are taken in slot order, so the sums
+    are those of the assembled rows.  One loop per case (diagonal, product, product
+    with the gradient): the per-row branches on the case fold away."""
+    if diag_only:
+        for r in nb.prange(runs.shape[0]):
+            _viscous_run(r, runs, fshape, stride, foff, fbase, codes, coef_axes, d, x, out, True, False,
+                         poff, pbase, pstride, g, p)
+    elif p.shape[0] > 0:
+        for r in nb.prange(runs.shape[0]):
+            _viscous_run(r, runs, fshape, stride, foff, fbase, codes, coef_axes, d, x, out, False, True,
+                         poff, pbase, pstride, g, p)
+    else:
+        for r in nb.prange(runs.shape[0]):
+            _viscous_run(r, runs, fshape, stride, foff, fbase, codes, coef_axes, d, x, out, False, False,
+                         poff, pbase, pstride, g, p)
     return out
 
 

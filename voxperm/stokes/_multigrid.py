@@ -13,7 +13,7 @@ vector updates and deterministic dot products.
 import numba as nb
 import numpy as np
 
-from ._matfree import HALF_CELL, look, look_step, padded_index
+from ._matfree import HALF_CELL, _at, look, look_step, padded_index
 
 _CHUNK = 1 << 15
 
@@ -123,35 +123,39 @@ def laplacian_coefficients(pruns, f0off, f0base, f1off, f1base, f2off, f2base, f
     return diag
 
 
+@nb.njit(cache=True, inline="always")
+def _laplacian_pair(cup, x, row, d, up, lo, off):
+    """The couplings of ``row`` to its neighbours above and below along ``d`` (-1: none)."""
+    if up >= 0:
+        off += cup[row, d] * x[up]
+    if lo >= 0:
+        off += cup[lo, d] * x[lo]
+    return off
+
+
 @nb.njit(parallel=True, cache=True)
 def laplacian_compact_apply(pruns, poff, pbase, pstride, cup, diag, x, out):
     """``out = L x`` from :func:`laplacian_coefficients`: the conductance to the voxel
     below along ``d`` is that voxel's ``cup[., d]`` (pressure numbers from the compact
-    grid ``poff``/``pbase``, :func:`~voxperm.stokes._matfree.compact_grid`)."""
+    grid ``poff``/``pbase``, :func:`~voxperm.stokes._matfree.compact_grid`).  The four
+    lateral neighbour pencils' first numbers are read once a run; inside a run the
+    voxels above and below along z are the unknowns either side (consecutive numbers at
+    consecutive positions)."""
     pp1 = pstride[0] // pstride[1]
+    s0, s1 = pstride[0], pstride[1]
     for r in nb.prange(pruns.shape[0]):
         i0, i1, s2, length, row0 = pruns[r, 0], pruns[r, 1], pruns[r, 2], pruns[r, 3], pruns[r, 4]
-        pq0 = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (s2 + 1)
+        pq0 = (i0 + 1) * s0 + (i1 + 1) * s1 + (s2 + 1)
         pen = (i0 + 1) * pp1 + (i1 + 1)
+        bxm, bxp, bym, byp, bz = pbase[pen - pp1], pbase[pen + pp1], pbase[pen - 1], pbase[pen + 1], pbase[pen]
         for t in range(length):
             pq = pq0 + t
             row = row0 + t
-            off = 0.0
-            for d in range(3):
-                # inside a run the voxels above and below along z are the unknowns either
-                # side (consecutive numbers at consecutive positions): no look-up
-                if d == 2 and t < length - 1:
-                    up = row + 1
-                else:
-                    up = look_step(poff, pbase, pq, pen, d, 1, pstride, pp1)
-                if d == 2 and t > 0:
-                    lo = row - 1
-                else:
-                    lo = look_step(poff, pbase, pq, pen, d, -1, pstride, pp1)
-                if up >= 0:
-                    off += cup[row, d] * x[up]
-                if lo >= 0:
-                    off += cup[lo, d] * x[lo]
+            off = _laplacian_pair(cup, x, row, 0, _at(poff[pq + s0], bxp), _at(poff[pq - s0], bxm), 0.0)
+            off = _laplacian_pair(cup, x, row, 1, _at(poff[pq + s1], byp), _at(poff[pq - s1], bym), off)
+            up = row + 1 if t < length - 1 else _at(poff[pq + 1], bz)
+            lo = row - 1 if t > 0 else _at(poff[pq - 1], bz)
+            off = _laplacian_pair(cup, x, row, 2, up, lo, off)
             out[row] = diag[row] * x[row] - off
     return out
 
