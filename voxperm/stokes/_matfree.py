@@ -248,31 +248,53 @@ def viscous_apply(runs, fshape, stride, foff, fbase, codes, coef_axes, d, x, out
     return out
 
 
+@nb.njit(cache=True, inline="always")
+def _gradient_run(r, runs, poff, pbase, pstride, pp1, g, d, p, out, accumulate):
+    """The faces of run ``r`` for :func:`gradient_apply` (``accumulate`` is a constant in
+    each of its loops)."""
+    i0, i1, s2, length, row0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3], runs[r, 4]
+    sd = pstride[d]                                  # the voxel below, one step back along d
+    pd = pp1 if d == 0 else (1 if d == 1 else 0)     # ... and its pencil
+    pq0 = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (s2 + 1)
+    pen = (i0 + 1) * pp1 + (i1 + 1)
+    bhi, blo = pbase[pen], pbase[pen - pd]
+    for t in range(length):
+        row = row0 + t
+        hi = _at(poff[pq0 + t], bhi)
+        lo = _at(poff[pq0 + t - sd], blo)
+        v = 0.0
+        if hi >= 0:
+            v += g * p[hi]
+        if lo >= 0:
+            v -= g * p[lo]
+        out[row] = out[row] + v if accumulate else v
+
+
 @nb.njit(parallel=True, cache=True)
 def gradient_apply(runs, fshape, poff, pbase, pstride, g, d, p, out, accumulate):
     """``out (+)= G_d p``: ``g (p_above - p_below)`` on every unknown face of component ``d``.
 
     ``poff``/``pbase`` is the compact one-cell padded grid of pressure numbers (wrapped
     when periodic) with strides ``pstride``; a face at face-grid position ``c`` has the
-    voxel ``c`` above it and ``c - e_d`` below.
+    voxel ``c`` above it and ``c - e_d`` below (the sums of :func:`_face_gradient`).
     """
     pp1 = pstride[0] // pstride[1]
-    for r in nb.prange(runs.shape[0]):
-        i0, i1, s2, length, row0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3], runs[r, 4]
-        for t in range(length):
-            row = row0 + t
-            v = _face_gradient(poff, pbase, pstride, pp1, i0, i1, s2 + t, d, g, p)
-            out[row] = out[row] + v if accumulate else v
+    if accumulate:
+        for r in nb.prange(runs.shape[0]):
+            _gradient_run(r, runs, poff, pbase, pstride, pp1, g, d, p, out, True)
+    else:
+        for r in nb.prange(runs.shape[0]):
+            _gradient_run(r, runs, poff, pbase, pstride, pp1, g, d, p, out, False)
     return out
 
 
 @nb.njit(cache=True, inline="always")
-def _face_flux(s, off, base, u, q, pen, step, pstep, g):
-    """``s + g (u_below - u_above)`` for the faces at flat positions ``q`` (pencil ``pen``) and
-    ``q + step`` (pencil ``pen + pstep``) of a compact face-number grid (a missing face adds
-    nothing), in that order."""
-    lo = look(off, base, q, pen)
-    hi = look(off, base, q + step, pen + pstep)
+def _face_flux(s, off, u, q, blo, bhi, step, g):
+    """``s + g (u_below - u_above)`` for the faces at flat positions ``q`` (its pencil numbered
+    from ``blo``) and ``q + step`` (from ``bhi``) of a compact face-number grid (a missing face
+    adds nothing), in that order."""
+    lo = _at(off[q], blo)
+    hi = _at(off[q + step], bhi)
     if lo >= 0:
         s += g * u[lo]
     if hi >= 0:
@@ -288,7 +310,7 @@ def divergence_apply(pruns, f0off, f0base, f1off, f1base, f2off, f2base, fstride
     the compact padded face-number grids of the three components (flat) with strides
     ``fstrides[d]``; the face below voxel ``v`` along ``d`` sits at face-grid
     position ``v``, the face above at ``v + e_d`` (wrapped through the padding
-    when periodic).
+    when periodic).  The pencils' first numbers are read once a run.
     """
     # one call per component, each with its own arrays: choosing an array per component in
     # the loop (and a row view of fstrides) made numba count references per voxel
@@ -304,10 +326,13 @@ def divergence_apply(pruns, f0off, f0base, f1off, f1base, f2off, f2base, fstride
         ea = (i0 + 1) * pa + (i1 + 1)
         eb = (i0 + 1) * pb + (i1 + 1)
         ec = (i0 + 1) * pc + (i1 + 1)
+        la, ha = f0base[ea], f0base[ea + pa]
+        lb, hb = f1base[eb], f1base[eb + 1]
+        lc = f2base[ec]
         for t in range(length):
-            s = _face_flux(0.0, f0off, f0base, u0, qa + t, ea, a0, pa, g3[0])
-            s = _face_flux(s, f1off, f1base, u1, qb + t, eb, b1, 1, g3[1])
-            s = _face_flux(s, f2off, f2base, u2, qc + t, ec, 1, 0, g3[2])
+            s = _face_flux(0.0, f0off, u0, qa + t, la, ha, a0, g3[0])
+            s = _face_flux(s, f1off, u1, qb + t, lb, hb, b1, g3[1])
+            s = _face_flux(s, f2off, u2, qc + t, lc, lc, 1, g3[2])
             out[row0 + t] = s
     return out
 
