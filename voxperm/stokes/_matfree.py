@@ -90,22 +90,6 @@ def padded_index(i0, i1, i2, n1, n2):
     return ((i0 + 1) * (n1 + 2) + (i1 + 1)) * (n2 + 2) + (i2 + 1)
 
 
-@nb.njit(cache=True, inline="always")
-def _face_gradient(poff, pbase, pstride, pp1, i0, i1, i2, d, g, p):
-    """``g (p_above - p_below)`` of the face at face-grid position ``(i0, i1, i2)`` of component ``d``
-    (pressure numbers from the compact grid ``poff``/``pbase``; ``pp1`` pencils per padded plane)."""
-    pq = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (i2 + 1)
-    pen = (i0 + 1) * pp1 + (i1 + 1)
-    hi = look(poff, pbase, pq, pen)
-    lo = look_step(poff, pbase, pq, pen, d, -1, pstride, pp1)
-    v = 0.0
-    if hi >= 0:
-        v += g * p[hi]
-    if lo >= 0:
-        v -= g * p[lo]
-    return v
-
-
 @nb.njit(parallel=True, cache=True)
 def face_codes(fshape, stride, fidp, lop, hip, d, axis, periodic, mirror, codes):
     """The 16-bit codes of the unknowns of component ``d`` (see the module doc).
@@ -155,11 +139,36 @@ def face_codes(fshape, stride, fidp, lop, hip, d, axis, periodic, mirror, codes)
 
 
 @nb.njit(cache=True, inline="always")
-def _at(o, base):
+def at(o, base):
     """The unknown of a compact grid's offset ``o`` in a pencil numbered from ``base`` (-1: none)."""
     if o == NONE16:
         return np.int64(-1)
     return base + np.int64(o)
+
+
+@nb.njit(cache=True, inline="always")
+def _gradient_at(poff, pq, sd, bhi, blo, g, p):
+    """``g (p_above - p_below)`` of the face whose voxel above is at flat point ``pq`` of the
+    compact pressure grid (its pencil numbered from ``bhi``) and whose voxel below is ``sd``
+    points back (its pencil from ``blo``); a missing voxel adds nothing."""
+    hi = at(poff[pq], bhi)
+    lo = at(poff[pq - sd], blo)
+    v = 0.0
+    if hi >= 0:
+        v += g * p[hi]
+    if lo >= 0:
+        v -= g * p[lo]
+    return v
+
+
+@nb.njit(cache=True, inline="always")
+def _pressure_pencils(pbase, pstride, pp1, i0, i1, s2, d):
+    """For the faces of a run of component ``d`` starting at face-grid position ``(i0, i1, s2)``:
+    the flat point of the voxel above the first face, the step back to the voxel below, and
+    the first numbers of the two voxels' pencils."""
+    pd = pp1 if d == 0 else (1 if d == 1 else 0)
+    pen = (i0 + 1) * pp1 + (i1 + 1)
+    return (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (s2 + 1), pstride[d], pbase[pen], pbase[pen - pd]
 
 
 @nb.njit(cache=True, inline="always")
@@ -196,6 +205,7 @@ def _viscous_run(r, runs, fshape, stride, foff, fbase, codes, coef_axes, d, x, o
     qb = padded_index(i0, i1, s2, n1, n2)
     pen = (i0 + 1) * p1 + (i1 + 1)
     bxm, bxp, bym, byp, bz = fbase[pen - p1], fbase[pen + p1], fbase[pen - 1], fbase[pen + 1], fbase[pen]
+    pq0, sd, bhi, blo = _pressure_pencils(pbase, pstride, pp1, i0, i1, s2, d) if grad else (0, 0, 0, 0)
     for t in range(length):
         q = qb + t
         row = row0 + t
@@ -204,18 +214,18 @@ def _viscous_run(r, runs, fshape, stride, foff, fbase, codes, coef_axes, d, x, o
         e0 = c0 if d == 0 else c0 * w
         e1 = c1 if d == 1 else c1 * w
         e2 = c2 if d == 2 else c2 * w
-        diag, off = _viscous_term(_at(foff[q - s0], bxm), x, e0, f0, code, 0, 0.0, 0.0, diag_only)
-        diag, off = _viscous_term(_at(foff[q + s0], bxp), x, e0, f0, code, 1, diag, off, diag_only)
-        diag, off = _viscous_term(_at(foff[q - s1], bym), x, e1, f1, code, 2, diag, off, diag_only)
-        diag, off = _viscous_term(_at(foff[q + s1], byp), x, e1, f1, code, 3, diag, off, diag_only)
-        zm = row - 1 if t > 0 else _at(foff[q - 1], bz)
+        diag, off = _viscous_term(at(foff[q - s0], bxm), x, e0, f0, code, 0, 0.0, 0.0, diag_only)
+        diag, off = _viscous_term(at(foff[q + s0], bxp), x, e0, f0, code, 1, diag, off, diag_only)
+        diag, off = _viscous_term(at(foff[q - s1], bym), x, e1, f1, code, 2, diag, off, diag_only)
+        diag, off = _viscous_term(at(foff[q + s1], byp), x, e1, f1, code, 3, diag, off, diag_only)
+        zm = row - 1 if t > 0 else at(foff[q - 1], bz)
         diag, off = _viscous_term(zm, x, e2, f2, code, 4, diag, off, diag_only)
-        zp = row + 1 if t < length - 1 else _at(foff[q + 1], bz)
+        zp = row + 1 if t < length - 1 else at(foff[q + 1], bz)
         diag, off = _viscous_term(zp, x, e2, f2, code, 5, diag, off, diag_only)
         if diag_only:
             out[row] = diag
         elif grad:
-            out[row] = diag * x[row] - off + _face_gradient(poff, pbase, pstride, pp1, i0, i1, s2 + t, d, g, p)
+            out[row] = diag * x[row] - off + _gradient_at(poff, pq0 + t, sd, bhi, blo, g, p)
         else:
             out[row] = diag * x[row] - off
 
@@ -253,20 +263,10 @@ def _gradient_run(r, runs, poff, pbase, pstride, pp1, g, d, p, out, accumulate):
     """The faces of run ``r`` for :func:`gradient_apply` (``accumulate`` is a constant in
     each of its loops)."""
     i0, i1, s2, length, row0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3], runs[r, 4]
-    sd = pstride[d]                                  # the voxel below, one step back along d
-    pd = pp1 if d == 0 else (1 if d == 1 else 0)     # ... and its pencil
-    pq0 = (i0 + 1) * pstride[0] + (i1 + 1) * pstride[1] + (s2 + 1)
-    pen = (i0 + 1) * pp1 + (i1 + 1)
-    bhi, blo = pbase[pen], pbase[pen - pd]
+    pq0, sd, bhi, blo = _pressure_pencils(pbase, pstride, pp1, i0, i1, s2, d)
     for t in range(length):
         row = row0 + t
-        hi = _at(poff[pq0 + t], bhi)
-        lo = _at(poff[pq0 + t - sd], blo)
-        v = 0.0
-        if hi >= 0:
-            v += g * p[hi]
-        if lo >= 0:
-            v -= g * p[lo]
+        v = _gradient_at(poff, pq0 + t, sd, bhi, blo, g, p)
         out[row] = out[row] + v if accumulate else v
 
 
@@ -276,7 +276,7 @@ def gradient_apply(runs, fshape, poff, pbase, pstride, g, d, p, out, accumulate)
 
     ``poff``/``pbase`` is the compact one-cell padded grid of pressure numbers (wrapped
     when periodic) with strides ``pstride``; a face at face-grid position ``c`` has the
-    voxel ``c`` above it and ``c - e_d`` below (the sums of :func:`_face_gradient`).
+    voxel ``c`` above it and ``c - e_d`` below (:func:`_gradient_at`).
     """
     pp1 = pstride[0] // pstride[1]
     if accumulate:
@@ -293,8 +293,8 @@ def _face_flux(s, off, u, q, blo, bhi, step, g):
     """``s + g (u_below - u_above)`` for the faces at flat positions ``q`` (its pencil numbered
     from ``blo``) and ``q + step`` (from ``bhi``) of a compact face-number grid (a missing face
     adds nothing), in that order."""
-    lo = _at(off[q], blo)
-    hi = _at(off[q + step], bhi)
+    lo = at(off[q], blo)
+    hi = at(off[q + step], bhi)
     if lo >= 0:
         s += g * u[lo]
     if hi >= 0:

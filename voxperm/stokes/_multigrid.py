@@ -13,7 +13,7 @@ vector updates and deterministic dot products.
 import numba as nb
 import numpy as np
 
-from ._matfree import HALF_CELL, _at, look, look_step, padded_index
+from ._matfree import HALF_CELL, at, look, look_step, padded_index
 
 _CHUNK = 1 << 15
 
@@ -151,10 +151,10 @@ def laplacian_compact_apply(pruns, poff, pbase, pstride, cup, diag, x, out):
         for t in range(length):
             pq = pq0 + t
             row = row0 + t
-            off = _laplacian_pair(cup, x, row, 0, _at(poff[pq + s0], bxp), _at(poff[pq - s0], bxm), 0.0)
-            off = _laplacian_pair(cup, x, row, 1, _at(poff[pq + s1], byp), _at(poff[pq - s1], bym), off)
-            up = row + 1 if t < length - 1 else _at(poff[pq + 1], bz)
-            lo = row - 1 if t > 0 else _at(poff[pq - 1], bz)
+            off = _laplacian_pair(cup, x, row, 0, at(poff[pq + s0], bxp), at(poff[pq - s0], bxm), 0.0)
+            off = _laplacian_pair(cup, x, row, 1, at(poff[pq + s1], byp), at(poff[pq - s1], bym), off)
+            up = row + 1 if t < length - 1 else at(poff[pq + 1], bz)
+            lo = row - 1 if t > 0 else at(poff[pq - 1], bz)
             off = _laplacian_pair(cup, x, row, 2, up, lo, off)
             out[row] = diag[row] * x[row] - off
     return out
@@ -329,22 +329,39 @@ def galerkin(indptr, indices, data, agg, start, order, nc):
     return _galerkin(indptr, indices, data, agg, start, order, nc, max(1, min(nc, nb.get_num_threads())))
 
 
+@nb.njit(cache=True, inline="always")
+def _coarse_row(I, indptr, indices, data, agg, start, order, mark, slot, cidx, cval, base, fill):
+    """Gather coarse row ``I`` (its members' rows, in their order) into its aggregates: the
+    number of distinct ones, and when ``fill`` (a constant at each call) their columns and
+    summed values from ``base`` on (``mark``: the last row that saw each aggregate;
+    ``slot``: where that row put it)."""
+    u = 0
+    for t in range(start[I], start[I + 1]):
+        i = order[t]
+        for k in range(indptr[i], indptr[i + 1]):
+            J = agg[indices[k]]
+            if mark[J] != I:
+                mark[J] = I
+                if fill:
+                    slot[J] = u
+                    cidx[base + u] = J
+                    cval[base + u] = data[k]
+                u += 1
+            elif fill:
+                cval[base + slot[J]] += data[k]
+    return u
+
+
 @nb.njit(parallel=True, cache=True)
 def _galerkin(indptr, indices, data, agg, start, order, nc, nchunk):
     counts = np.zeros(nc + 1, np.int64)
+    none_i, none_v = np.zeros(0, np.int32), np.zeros(0)
     for c in nb.prange(nchunk):
         lo, hi = _row_bounds(c, nchunk, nc)
         mark = np.full(nc, -1, np.int32)
         for I in range(lo, hi):
-            u = 0
-            for t in range(start[I], start[I + 1]):
-                i = order[t]
-                for k in range(indptr[i], indptr[i + 1]):
-                    J = agg[indices[k]]
-                    if mark[J] != I:
-                        mark[J] = I
-                        u += 1
-            counts[I + 1] = u
+            counts[I + 1] = _coarse_row(I, indptr, indices, data, agg, start, order, mark, mark, none_i,
+                                        none_v, 0, False)
     cptr = np.cumsum(counts)
     cidx = np.empty(cptr[-1], np.int32)
     cval = np.empty(cptr[-1])
@@ -353,21 +370,8 @@ def _galerkin(indptr, indices, data, agg, start, order, nc, nchunk):
         mark = np.full(nc, -1, np.int32)
         slot = np.empty(nc, np.int32)
         for I in range(lo, hi):
-            base = cptr[I]
-            u = 0
-            for t in range(start[I], start[I + 1]):
-                i = order[t]
-                for k in range(indptr[i], indptr[i + 1]):
-                    J = agg[indices[k]]
-                    if mark[J] != I:
-                        mark[J] = I
-                        slot[J] = u
-                        cidx[base + u] = J
-                        cval[base + u] = data[k]
-                        u += 1
-                    else:
-                        cval[base + slot[J]] += data[k]
-            _sort_row(cidx, cval, base, base + u)
+            u = _coarse_row(I, indptr, indices, data, agg, start, order, mark, slot, cidx, cval, cptr[I], True)
+            _sort_row(cidx, cval, cptr[I], cptr[I] + u)
     return cptr, cidx, cval
 
 
