@@ -125,6 +125,28 @@ def test_aggregates_never_join_pores_that_do_not_touch():
         assert not set(ids) & set(np.concatenate(others))
 
 
+def test_aggregation_by_block_planes_equals_one_pass():
+    # the planes are split in parallel; a block lies in one plane and a component's root is
+    # its lowest unknown, so the aggregates and their numbering are those of one serial pass
+    from voxperm.stokes.multigrid import _planes
+
+    for bc, axis in (("walls", 1), ("periodic", None)):
+        im = random_sphere_pack((22, 24, 26), 7.0, 0.5, seed=3)
+        fluid = flowing_fluid(im, axis) if axis is not None else im
+        op = mac_operator(fluid, bc, axis=axis)
+        for d in (0, 1, 2, None):
+            ip, ix, _ = op.viscous_matrix(d) if d is not None else op.laplacian_matrix(
+                op.laplacian_coefficients([1.0 / op.diagonal(e) for e in range(3)], np.float64))
+            block, bshape = op.blocks(d)
+            planes = _planes(block, bshape)
+            assert planes.size > 3
+            one = mgk.aggregate(ip, ix, block)
+            split = mgk.aggregate(ip, ix, block, planes)
+            np.testing.assert_array_equal(split[0], one[0])
+            assert split[1] == one[1]
+            np.testing.assert_array_equal(split[2], one[2])
+
+
 def test_galerkin_product_is_ptap():
     rng = np.random.default_rng(1)
     fluid = flowing_fluid(random_sphere_pack((20, 20, 20), 7.0, 0.5, seed=1), 0)
