@@ -29,12 +29,17 @@ MAX_PENCIL = NONE16 - 1
 
 
 @nb.njit(cache=True, inline="always")
-def look(off, base, q, pen):
-    """The unknown at flat point ``q`` of pencil ``pen`` of a compact grid (-1: none)."""
-    o = off[q]
+def at(o, base):
+    """The unknown of a compact grid's offset ``o`` in a pencil numbered from ``base`` (-1: none)."""
     if o == NONE16:
         return np.int64(-1)
-    return base[pen] + np.int64(o)
+    return base + np.int64(o)
+
+
+@nb.njit(cache=True, inline="always")
+def look(off, base, q, pen):
+    """The unknown at flat point ``q`` of pencil ``pen`` of a compact grid (-1: none)."""
+    return at(off[q], base[pen])
 
 
 @nb.njit(cache=True, inline="always")
@@ -136,14 +141,6 @@ def face_codes(fshape, stride, fidp, lop, hip, d, axis, periodic, mirror, codes)
                         slot += 1
                 codes[row] = code
     return codes
-
-
-@nb.njit(cache=True, inline="always")
-def at(o, base):
-    """The unknown of a compact grid's offset ``o`` in a pencil numbered from ``base`` (-1: none)."""
-    if o == NONE16:
-        return np.int64(-1)
-    return base + np.int64(o)
 
 
 @nb.njit(cache=True, inline="always")

@@ -302,6 +302,7 @@ def members(agg, nc):
 
 @nb.njit(cache=True, inline="always")
 def _row_bounds(c, nchunk, nc):
+    """The coarse rows ``lo:hi`` of chunk ``c`` of ``nchunk``."""
     return c * nc // nchunk, (c + 1) * nc // nchunk
 
 
